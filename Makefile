@@ -1,0 +1,30 @@
+# Two commands: `make demo` (main job on the bundled default) and `make test` (whole suite + lint).
+# Both bootstrap .venv on first use; the stamp makes a second run skip the install.
+VENV := .venv
+STAMP := $(VENV)/.bootstrap-stamp
+PY := $(VENV)/bin/python
+export PYTHONUNBUFFERED := 1
+
+.PHONY: demo test lint test-fast bench clean-venv
+
+$(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg scripts/bootstrap.sh
+	bash scripts/bootstrap.sh
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/m2diffuser-demo
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check m2diffuser_ros test
+
+test: lint
+	$(PY) -m pytest -q test
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow" test
+
+bench: $(STAMP)
+	$(VENV)/bin/m2diffuser-bench kinematics
+
+clean-venv:
+	rm -rf $(VENV)

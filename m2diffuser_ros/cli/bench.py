@@ -1,0 +1,37 @@
+"""``m2diffuser-bench NAME``: run one benchmark; the last stdout line is one JSON object.
+
+Each benchmark lives next to the code it measures as ``<module>.run(args) -> dict``; register new
+ones in BENCHMARKS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+
+BENCHMARKS = {
+    "kinematics": "m2diffuser_ros.robot.bench",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="m2diffuser-bench", description=__doc__)
+    parser.add_argument("name", choices=sorted(BENCHMARKS), help="which benchmark to run")
+    parser.add_argument("--repeats", type=int, default=20, help="timed repetitions (median reported)")
+    parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch default)")
+    args = parser.parse_args(argv)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    module = importlib.import_module(BENCHMARKS[args.name])
+    result = module.run(args)
+    sys.stdout.write(json.dumps(result) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,354 @@
+"""Batched, differentiable kinematics of the 10-DoF mobile manipulator on pytorch-kinematics.
+
+Configurations are tensors shaped (..., 10) in the joint order of kinematics.md:
+base_x, base_y, base_theta, joint_1 .. joint_7. Every method accepts any leading dimensions, runs on
+the device and in the dtype (float32 or float64) of its input, and is differentiable.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytorch_kinematics as pk
+import torch
+
+from .geometry import Primitive, parse_collision_primitives, sample_link_surface_points
+
+JOINT_NAMES: tuple[str, ...] = (
+    "base_x", "base_y", "base_theta",
+    "joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "joint_7",
+)
+BASE_JOINTS = JOINT_NAMES[:3]
+ARM_JOINTS = JOINT_NAMES[3:]
+DOF = len(JOINT_NAMES)
+# Per-waypoint step limits |q[i+1] - q[i]| of the paper's code (kinematics.md).
+STEP_LIMITS = (0.25, 0.25, 0.25, 0.25, 0.20, 0.15, 0.20, 0.10, 0.20, 0.10)
+TCP_FRAME = "tcp_link"
+FLANGE_FRAME = "tool_flange"
+GRIPPER_LINKS = ("tool_flange", "left_finger_link", "right_finger_link")
+FINGER_SIGN = {"left_finger_link": 1.0, "right_finger_link": -1.0}
+GRIPPER_MAX_OPENING = 0.085
+_FLOAT_DTYPES = (torch.float32, torch.float64)
+
+
+URDF_NAME = "mobile_gen3.urdf"
+
+
+def default_urdf_path() -> Path:
+    """The shipped URDF: package data via importlib.resources (editable install, wheel, colcon),
+    else ``share/m2diffuser_ros/urdf`` found through the ament index."""
+    packaged = Path(str(resources.files("m2diffuser_ros.robot") / "urdf" / URDF_NAME))
+    if packaged.is_file():
+        return packaged
+    from ..ament import package_share
+
+    return package_share() / "urdf" / URDF_NAME
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Robot model settings.
+
+    urdf_path: URDF to load (None: the packaged one). surface_points: default number of surface
+    points per configuration (1024 for evaluation; guidance asks for fewer). self_collision_min_hops:
+    sphere pairs of rigid bodies fewer joints apart than this are never checked.
+    self_collision_ignore_touching: also skip body pairs whose spheres already touch at the zero
+    configuration (as MoveIt's SRDF "default" disables). seed: surface sampling seed.
+    """
+
+    urdf_path: str | None = None
+    surface_points: int = 1024
+    self_collision_min_hops: int = 3
+    self_collision_ignore_touching: bool = True
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.surface_points < 1:
+            raise ValueError(f"surface_points must be >= 1, got {self.surface_points}")
+        if self.self_collision_min_hops < 1:
+            raise ValueError(f"self_collision_min_hops must be >= 1, got {self.self_collision_min_hops}")
+
+
+def check_configuration(q: torch.Tensor, name: str = "q") -> None:
+    """Raise ValueError unless q is a finite float32/float64 tensor shaped (..., 10)."""
+    if not isinstance(q, torch.Tensor):
+        raise ValueError(f"{name} must be a torch.Tensor shaped (..., {DOF}), got {type(q).__name__}")
+    if q.dtype not in _FLOAT_DTYPES:
+        raise ValueError(f"{name} must be float32 or float64, got {q.dtype}")
+    if q.ndim == 0 or q.shape[-1] != DOF:
+        raise ValueError(f"{name} must have last dimension {DOF} (joints {', '.join(JOINT_NAMES)}), got shape {tuple(q.shape)}")
+    if not torch.isfinite(q).all():
+        bad = (~torch.isfinite(q)).nonzero()[0].tolist()
+        raise ValueError(f"{name} contains NaN or Inf (first at index {bad})")
+
+
+class RobotModel:
+    """Forward kinematics, surface points, gripper points, limits and self-collision spheres.
+
+    Built once from the URDF; the pytorch-kinematics chain is cached per (dtype, device).
+    Thread-safe for concurrent queries.
+    """
+
+    def __init__(self, config: RobotConfig | None = None):
+        self.config = config or RobotConfig()
+        path = Path(self.config.urdf_path) if self.config.urdf_path else default_urdf_path()
+        if not path.is_file():
+            raise ValueError(f"URDF not found: {path}")
+        self.urdf_path = path
+        self.urdf_text = path.read_text()
+        self._chains: dict[tuple[torch.dtype, str], pk.Chain] = {}
+        self._lock = threading.Lock()
+        chain = self._chain(torch.float64, torch.device("cpu"))
+        names = tuple(chain.get_joint_parameter_names())
+        if names != JOINT_NAMES:
+            raise ValueError(f"URDF {path} joints {names} differ from the expected order {JOINT_NAMES}")
+        self.frame_names: tuple[str, ...] = tuple(chain.idx_to_frame[i] for i in range(len(chain.idx_to_frame)))
+        self._frame_index = {n: i for i, n in enumerate(self.frame_names)}
+        self.primitives: list[Primitive] = parse_collision_primitives(self.urdf_text)
+        for prim in self.primitives:
+            if prim.link not in self._frame_index:
+                raise ValueError(f"collision link {prim.link!r} is not a frame of the chain")
+        lim = chain.get_joint_limits()
+        self._limits = np.stack([np.asarray(lim[0]), np.asarray(lim[1])], -1)  # (10, 2)
+        self._velocity_limits = np.asarray(chain.get_joint_velocity_limits()[1])
+        self._surface_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._tensor_cache: dict[tuple, torch.Tensor] = {}
+
+    # ------------------------------------------------------------------ chains and caches
+    def _chain(self, dtype: torch.dtype, device: torch.device) -> pk.Chain:
+        key = (dtype, str(device))
+        with self._lock:
+            if key not in self._chains:
+                self._chains[key] = build_exact_chain(self.urdf_text).to(dtype=dtype, device=device)
+            return self._chains[key]
+
+    def _const(self, name: str, array_fn, like: torch.Tensor) -> torch.Tensor:
+        key = (name, like.dtype, str(like.device))
+        t = self._tensor_cache.get(key)
+        if t is None:
+            t = torch.as_tensor(array_fn(), dtype=like.dtype, device=like.device)
+            self._tensor_cache[key] = t
+        return t
+
+    def frame_index(self, name: str) -> int:
+        """Index of a frame (link) in the last-but-two dimension of ``link_poses``."""
+        if name not in self._frame_index:
+            raise ValueError(f"unknown frame {name!r}; frames are {self.frame_names}")
+        return self._frame_index[name]
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return JOINT_NAMES
+
+    def joint_limits(self, dtype=torch.float32, device="cpu") -> torch.Tensor:
+        """(10, 2) lower and upper position limits (base limits are relative to the start pose)."""
+        return torch.as_tensor(self._limits, dtype=dtype, device=device)
+
+    def step_limits(self, dtype=torch.float32, device="cpu") -> torch.Tensor:
+        """(10,) largest |q[i+1] - q[i]| between waypoints (the paper's per-step limits)."""
+        return torch.tensor(STEP_LIMITS, dtype=dtype, device=device)
+
+    def velocity_limits(self, dtype=torch.float32, device="cpu") -> torch.Tensor:
+        """(10,) joint velocity limits from the URDF (m/s or rad/s)."""
+        return torch.as_tensor(self._velocity_limits, dtype=dtype, device=device)
+
+    # ------------------------------------------------------------------ kinematics
+    def link_poses(self, q: torch.Tensor) -> torch.Tensor:
+        """World poses of every frame: q (..., 10) -> (..., F, 4, 4), F = len(frame_names)."""
+        check_configuration(q)
+        lead = q.shape[:-1]
+        flat = q.reshape(-1, DOF)
+        T = self._chain(q.dtype, q.device).forward_kinematics_tensor(flat)  # (F, B, 4, 4)
+        return T.transpose(0, 1).reshape(*lead, len(self.frame_names), 4, 4)
+
+    def frame_pose(self, q: torch.Tensor, frame: str, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """World pose (..., 4, 4) of one frame; pass ``poses`` from link_poses to reuse them."""
+        poses = self.link_poses(q) if poses is None else poses
+        return poses[..., self.frame_index(frame), :, :]
+
+    def tcp_pose(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """Tool centre point pose (..., 4, 4): between the fingertips, approach axis +z."""
+        return self.frame_pose(q, TCP_FRAME, poses)
+
+    # ------------------------------------------------------------------ surface points
+    def local_surface_points(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Fixed surface sample: (count, 3) points in their link frames and (count,) frame indices."""
+        count = count or self.config.surface_points
+        with self._lock:
+            if count not in self._surface_cache:
+                pts, owner = sample_link_surface_points(self.primitives, count, self.config.seed)
+                frames = np.array([self._frame_index[self.primitives[i].link] for i in owner])
+                self._surface_cache[count] = (pts, frames)
+            return self._surface_cache[count]
+
+    def surface_points(self, q: torch.Tensor, count: int | None = None, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """World-frame robot surface points: q (..., 10) -> (..., count, 3)."""
+        count = count or self.config.surface_points
+        poses = self.link_poses(q) if poses is None else poses
+        local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], poses)
+        frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], poses.new_zeros(0, dtype=torch.long))
+        return transform_points_per_frame(poses, local, frames)
+
+    # ------------------------------------------------------------------ gripper
+    @cached_property
+    def _gripper_primitives_tcp(self) -> list[tuple[Primitive, float]]:
+        """Gripper primitives posed in the TCP frame, with their finger sign (0 for the body)."""
+        zero = torch.zeros(DOF, dtype=torch.float64)
+        poses = self.link_poses(zero).numpy()
+        T_tcp_inv = np.linalg.inv(poses[self.frame_index(TCP_FRAME)])
+        out = []
+        for prim in self.primitives:
+            if prim.link in GRIPPER_LINKS:
+                T = T_tcp_inv @ poses[self.frame_index(prim.link)] @ prim.transform
+                out.append((Primitive(TCP_FRAME, prim.kind, prim.size, T), FINGER_SIGN.get(prim.link, 0.0)))
+        return out
+
+    def gripper_points_local(self, count: int = 512, opening: float = GRIPPER_MAX_OPENING, seed: int | None = None) -> np.ndarray:
+        """(count, 3) gripper surface points in the TCP frame with the fingers ``opening`` apart."""
+        if not 0.0 <= opening <= GRIPPER_MAX_OPENING:
+            raise ValueError(f"gripper opening must be in [0, {GRIPPER_MAX_OPENING}] m, got {opening}")
+        prims = [p for p, _ in self._gripper_primitives_tcp]
+        signs = np.array([s for _, s in self._gripper_primitives_tcp])
+        pts, owner = sample_link_surface_points(prims, count, self.config.seed if seed is None else seed)
+        shift = (opening - GRIPPER_MAX_OPENING) / 2.0
+        pts = pts.copy()
+        pts[:, 1] += signs[owner] * shift
+        return pts
+
+    def gripper_points_at_pose(self, tcp_pose: torch.Tensor, count: int = 512, opening: float = GRIPPER_MAX_OPENING) -> torch.Tensor:
+        """Gripper points for TCP poses (..., 4, 4) -> (..., count, 3), e.g. to render a goal."""
+        local = torch.as_tensor(self.gripper_points_local(count, opening), dtype=tcp_pose.dtype, device=tcp_pose.device)
+        return local @ tcp_pose[..., :3, :3].transpose(-1, -2) + tcp_pose[..., None, :3, 3]
+
+    def gripper_points(self, q: torch.Tensor, count: int = 512, opening: float = GRIPPER_MAX_OPENING,
+                       poses: torch.Tensor | None = None) -> torch.Tensor:
+        """Gripper points at configurations q (..., 10) -> (..., count, 3)."""
+        return self.gripper_points_at_pose(self.tcp_pose(q, poses), count, opening)
+
+    # ------------------------------------------------------------------ self-collision
+    @cached_property
+    def rigid_bodies(self) -> dict[str, int]:
+        """Map link name -> rigid body index (links joined by fixed joints share one)."""
+        import xml.etree.ElementTree as ET
+
+        root = ET.fromstring(self.urdf_text)
+        parent = {j.find("child").get("link"): (j.find("parent").get("link"), j.get("type")) for j in root.findall("joint")}
+        body: dict[str, int] = {}
+        order = [n for n in self.frame_names]
+
+        def body_of(link: str) -> int:
+            if link in body:
+                return body[link]
+            if link in parent and parent[link][1] == "fixed":
+                body[link] = body_of(parent[link][0])
+            else:
+                body[link] = len(set(body.values()))
+            return body[link]
+
+        for name in order:
+            body_of(name)
+        return body
+
+    def _body_hops(self, a: int, b: int) -> int:
+        # the arm is a serial chain of bodies, so hops = index difference
+        return abs(a - b)
+
+    @cached_property
+    def _spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(S, 3) sphere centres in link frames, (S,) radii, (S,) frame indices."""
+        centres, radii, frames = [], [], []
+        for prim in self.primitives:
+            s = prim.spheres_local()
+            centres.append(s[:, :3])
+            radii.append(s[:, 3])
+            frames.append(np.full(len(s), self._frame_index[prim.link]))
+        return np.concatenate(centres), np.concatenate(radii), np.concatenate(frames)
+
+    @cached_property
+    def self_collision_pairs(self) -> np.ndarray:
+        """(P, 2) indices of sphere pairs checked for self-collision."""
+        _, radii, frames = self._spheres
+        sphere_body = np.array([self.rigid_bodies[self.frame_names[f]] for f in frames])
+        i, j = np.triu_indices(len(radii), k=1)
+        keep = np.abs(sphere_body[i] - sphere_body[j]) >= self.config.self_collision_min_hops
+        i, j = i[keep], j[keep]
+        if self.config.self_collision_ignore_touching:
+            zero = torch.zeros(DOF, dtype=torch.float64)
+            centres = self.sphere_centres(zero).numpy()
+            d = np.linalg.norm(centres[i] - centres[j], axis=-1) - radii[i] - radii[j]
+            bi, bj = sphere_body[i], sphere_body[j]
+            touching = {(a, b) for a, b, dist in zip(bi, bj, d) if dist <= 0.0}
+            keep = np.array([(a, b) not in touching for a, b in zip(bi, bj)], bool)
+            i, j = i[keep], j[keep]
+        return np.stack([i, j], -1)
+
+    def sphere_radii(self, dtype=torch.float32, device="cpu") -> torch.Tensor:
+        """(S,) radii of the self-collision spheres."""
+        return torch.as_tensor(self._spheres[1], dtype=dtype, device=device)
+
+    def sphere_centres(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """World-frame centres of the self-collision spheres: q (..., 10) -> (..., S, 3)."""
+        poses = self.link_poses(q) if poses is None else poses
+        local = self._const("sphere_c", lambda: self._spheres[0], poses)
+        frames = self._const("sphere_f", lambda: self._spheres[2], poses.new_zeros(0, dtype=torch.long))
+        return transform_points_per_frame(poses, local, frames)
+
+    def self_collision_pair_distances(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """Signed distance of every checked sphere pair: (..., 10) -> (..., P); negative = overlap."""
+        c = self.sphere_centres(q, poses)
+        pairs = self._const("pairs", lambda: self.self_collision_pairs, c.new_zeros(0, dtype=torch.long))
+        r = self._const("sphere_r", lambda: self._spheres[1], c)
+        diff = c[..., pairs[:, 0], :] - c[..., pairs[:, 1], :]
+        dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
+        return dist - r[pairs[:, 0]] - r[pairs[:, 1]]
+
+    def self_collision_distance(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
+        """Smallest signed distance between non-adjacent link spheres: (..., 10) -> (...)."""
+        return self.self_collision_pair_distances(q, poses).min(dim=-1).values
+
+
+def build_exact_chain(urdf_text: str) -> pk.Chain:
+    """pytorch-kinematics chain whose fixed joint origins are exact in float64.
+
+    pk's URDF parser rounds every origin through float32 (errors of ~1e-7 rad, ~1e-7 m); we parse
+    with it, then replace each joint origin by the float64 transform of the URDF text and rebuild
+    the chain, so float64 FK agrees with the kinematic table to machine precision.
+    """
+    import xml.etree.ElementTree as ET
+
+    from .geometry import _origin_to_matrix
+
+    origins = {j.get("name"): _origin_to_matrix(j.find("origin")) for j in ET.fromstring(urdf_text).findall("joint")}
+    root = pk.build_chain_from_urdf(urdf_text.encode())._root.to(dtype=torch.float64, device="cpu")
+
+    def restore(frame) -> None:
+        if frame.joint is not None and frame.joint.name in origins:
+            frame.joint.offset = pk.Transform3d(matrix=torch.as_tensor(origins[frame.joint.name]), dtype=torch.float64)
+        for child in frame.children:
+            restore(child)
+
+    restore(root)
+    return pk.Chain(root, dtype=torch.float64)
+
+
+def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+    """Pose points given in their own frames: poses (..., F, 4, 4), local (N, 3), frames (N,) -> (..., N, 3)."""
+    R = poses[..., frames, :3, :3]  # (..., N, 3, 3)
+    t = poses[..., frames, :3, 3]
+    return (R @ local.unsqueeze(-1)).squeeze(-1) + t
+
+
+HOME_ARM_DEGREES = (0.0, 15.0, 180.0, -130.0, 0.0, 55.0, 90.0)  # Kinova Gen3 "Home" posture
+
+
+def home_configuration(dtype=torch.float32) -> torch.Tensor:
+    """Kinova's home posture (10,) at the base origin, used for initial states and the demo."""
+    arm = [math.radians(a) for a in HOME_ARM_DEGREES]
+    return torch.tensor([0.0, 0.0, 0.0, *arm], dtype=dtype)

@@ -1,0 +1,39 @@
+"""ament_python setup for m2diffuser_ros.
+
+Console scripts land in ``$base/lib/m2diffuser_ros`` under colcon (see setup.cfg) so that
+``ros2 run m2diffuser_ros <exe>`` finds them; a plain ``pip install -e .`` puts them in the venv's bin/.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "m2diffuser_ros"
+
+CONSOLE_SCRIPTS = [
+    "m2diffuser-demo = m2diffuser_ros.cli.demo:main",
+    "m2diffuser-bench = m2diffuser_ros.cli.bench:main",
+]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    package_data={PACKAGE: ["robot/urdf/*.urdf", "assets/*"]},
+    include_package_data=True,
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/urdf", glob(f"{PACKAGE}/robot/urdf/*.urdf")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="m2diffuser_ros developers",
+    maintainer_email="dev@m2diffuser-ros.invalid",
+    description="M2Diffuser whole-body mobile manipulation planning for ROS 2 Jazzy",
+    license="MIT",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+)

@@ -1,0 +1,207 @@
+"""Robot model: FK against kinematics.md, rigid base motion, Jacobians, surface points, bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from m2diffuser_ros.robot import JOINT_NAMES, STEP_LIMITS, RobotModel, home_configuration
+
+# kinematics.md table: translation, quaternion (w, x, y, z) from parent to child, then rotation about z.
+ARM_TABLE = [
+    ((0, 0, 0.15643), (0, 1, 0, 0)),
+    ((0, 0.005375, -0.12838), (1, 1, 0, 0)),
+    ((0, -0.21038, -0.006375), (1, -1, 0, 0)),
+    ((0, 0.006375, -0.21038), (1, 1, 0, 0)),
+    ((0, -0.20843, -0.006375), (1, -1, 0, 0)),
+    ((0, 0.00017505, -0.10593), (1, 1, 0, 0)),
+    ((0, -0.10593, -0.00017505), (1, -1, 0, 0)),
+]
+FLANGE = ((0, 0, -0.061525), (0, 1, 0, 0))
+ARM_MOUNT = np.array([0.15, 0.0, 0.35])
+
+
+def _transform(translation, quat_wxyz, angle=0.0):
+    w, x, y, z = quat_wxyz
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix() @ Rotation.from_euler("z", angle).as_matrix()
+    T[:3, 3] = translation
+    return T
+
+
+def independent_flange_in_arm_base(arm_angles):
+    """Product of the table's transforms, written without the URDF or pytorch-kinematics."""
+    T = np.eye(4)
+    for (t, quat), a in zip(ARM_TABLE, arm_angles):
+        T = T @ _transform(t, quat, a)
+    return T @ _transform(*FLANGE)
+
+
+def test_joint_order_and_limits(robot):
+    assert robot.joint_names == JOINT_NAMES
+    lim = robot.joint_limits(torch.float64).numpy()
+    expected = [6.0, 6.0, math.pi, math.pi, 2.24, math.pi, 2.57, math.pi, 2.09, math.pi]
+    np.testing.assert_allclose(lim[:, 1], expected, atol=1e-9)
+    np.testing.assert_allclose(lim[:, 0], -np.array(expected), atol=1e-9)
+    np.testing.assert_allclose(robot.step_limits().numpy(), STEP_LIMITS, atol=1e-7)
+
+
+def test_zero_configuration_flange(robot):
+    poses = robot.link_poses(torch.zeros(10, dtype=torch.float64))
+    arm_base = poses[robot.frame_index("arm_base_link")].numpy()
+    flange = poses[robot.frame_index("tool_flange")].numpy()
+    np.testing.assert_allclose(arm_base[:3, 3], ARM_MOUNT, atol=1e-12)
+    rel = np.linalg.inv(arm_base) @ flange
+    # kinematics.md prints (0, -0.02485, 1.18738) rounded; the table sums to (0, -0.0248501, 1.187385)
+    np.testing.assert_allclose(rel[:3, 3], [0.0, -0.02485, 1.18738], atol=1e-5)
+    np.testing.assert_allclose(rel[:3, 3], [0.0, -0.0248501, 1.187385], atol=1e-9)
+    np.testing.assert_allclose(rel[:3, :3], np.eye(3), atol=1e-6)
+    tcp = poses[robot.frame_index("tcp_link")].numpy()
+    np.testing.assert_allclose(tcp[:3, 3] - flange[:3, 3], [0, 0, 0.15], atol=1e-6)
+
+
+def test_arm_fk_matches_independent_product(robot):
+    rng = np.random.default_rng(1)
+    lim = robot.joint_limits(torch.float64).numpy()
+    q = rng.uniform(lim[:, 0], lim[:, 1], size=(64, 10))
+    q[:, :3] = 0.0
+    poses = robot.link_poses(torch.as_tensor(q)).numpy()
+    for k in range(len(q)):
+        arm_base = poses[k, robot.frame_index("arm_base_link")]
+        ours = np.linalg.inv(arm_base) @ poses[k, robot.frame_index("tool_flange")]
+        ref = independent_flange_in_arm_base(q[k, 3:])
+        np.testing.assert_allclose(ours[:3, 3], ref[:3, 3], atol=1e-6)
+        np.testing.assert_allclose(ours[:3, :3], ref[:3, :3], atol=1e-6)
+
+
+def test_base_joints_move_every_link_rigidly(robot):
+    q = home_configuration(torch.float64).repeat(5, 1)
+    q[:, 3:] += torch.randn(5, 7, dtype=torch.float64) * 0.3
+    moved = q.clone()
+    moved[:, :3] = torch.tensor([[1.0, -2.0, 0.7], [0.3, 0.1, -2.5], [-4, 2, 3.0], [0.0, 0.0, 1.0], [2, 2, -1]], dtype=torch.float64)
+    p0, p1 = robot.link_poses(q), robot.link_poses(moved)
+    for k in range(5):
+        x, y, th = moved[k, :3].tolist()
+        T = torch.eye(4, dtype=torch.float64)
+        T[:2, :2] = torch.tensor([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]], dtype=torch.float64)
+        T[:2, 3] = torch.tensor([x, y], dtype=torch.float64)
+        # every frame below the virtual base joints is carried rigidly
+        for f in range(robot.frame_index("base_link"), len(robot.frame_names)):
+            torch.testing.assert_close(p1[k, f], T @ p0[k, f], atol=1e-9, rtol=0)
+
+
+def test_leading_dimensions_and_dtypes(robot):
+    q = home_configuration().expand(2, 3, 10).clone()
+    pts = robot.surface_points(q, 128)
+    assert pts.shape == (2, 3, 128, 3) and pts.dtype == torch.float32
+    flat = robot.surface_points(q.reshape(6, 10), 128)
+    torch.testing.assert_close(pts.reshape(6, 128, 3), flat)
+    pts64 = robot.surface_points(q.double(), 128)
+    assert pts64.dtype == torch.float64
+    torch.testing.assert_close(pts64.float(), pts, atol=1e-5, rtol=0)
+    assert robot.tcp_pose(q).shape == (2, 3, 4, 4)
+    assert robot.self_collision_distance(q).shape == (2, 3)
+
+
+def _central_difference(fn, q, eps=1e-6):
+    cols = []
+    for i in range(q.numel()):
+        d = torch.zeros_like(q)
+        d[i] = eps
+        cols.append((fn(q + d) - fn(q - d)) / (2 * eps))
+    return torch.stack(cols, -1)
+
+
+@pytest.mark.parametrize("what", ["tcp", "surface", "self_collision"])
+def test_autograd_jacobian_matches_finite_differences(robot, what):
+    q = home_configuration(torch.float64) + 0.2 * torch.randn(10, dtype=torch.float64)
+    fns = {
+        "tcp": lambda x: robot.tcp_pose(x)[:3, :].reshape(-1),
+        "surface": lambda x: robot.surface_points(x, 64).reshape(-1),
+        "self_collision": lambda x: robot.self_collision_pair_distances(x)[:50],
+    }
+    fn = fns[what]
+    jac = torch.autograd.functional.jacobian(fn, q)
+    torch.testing.assert_close(jac, _central_difference(fn, q), atol=1e-6, rtol=1e-5)
+
+
+def test_surface_points_lie_on_primitives(robot):
+    count = 1024
+    local, frames = robot.local_surface_points(count)
+    q = home_configuration(torch.float64) + 0.5 * torch.randn(10, dtype=torch.float64)
+    world = robot.surface_points(q, count).numpy()
+    poses = robot.link_poses(q).numpy()
+    for n in range(count):
+        link = robot.frame_names[frames[n]]
+        T = np.linalg.inv(poses[frames[n]])
+        p = world[n] @ T[:3, :3].T + T[:3, 3]
+        prims = [pr for pr in robot.primitives if pr.link == link]
+        d = np.array([pr.signed_distance(p[None])[0] for pr in prims])
+        assert np.abs(d).min() < 1e-6, f"point {n} of {link} is {np.abs(d).min():.2e} m off its primitives"
+        assert (d > -1e-6).all(), f"point {n} of {link} lies inside another primitive of its link"
+    # proportional to area: the big base box gets the most points
+    counts = np.bincount(frames, minlength=len(robot.frame_names))
+    assert counts[robot.frame_index("base_link")] == counts.max()
+
+
+def test_gripper_points_open_and_closed(robot):
+    tcp = torch.eye(4, dtype=torch.float64)
+    open_pts = robot.gripper_points_at_pose(tcp, 256, opening=0.085)
+    closed = robot.gripper_points_at_pose(tcp, 256, opening=0.0)
+    fingers = open_pts[:, 2] > 0.105 - 0.15  # finger region: beyond the gripper body
+    assert fingers.any()
+    assert open_pts[fingers, 1].abs().max() > closed[fingers, 1].abs().max() + 0.03
+    assert closed[fingers, 1].abs().min() >= 0.0
+    # rendered at a configuration's TCP equals rendering at that pose
+    q = home_configuration(torch.float64)
+    torch.testing.assert_close(robot.gripper_points(q, 64), robot.gripper_points_at_pose(robot.tcp_pose(q), 64))
+    with pytest.raises(ValueError, match="opening"):
+        robot.gripper_points_local(opening=0.2)
+
+
+def test_self_collision_home_free_and_folded_arm_collides(robot):
+    assert robot.self_collision_distance(home_configuration(torch.float64)).item() > 0.005
+    folded = home_configuration(torch.float64)
+    folded[3:] = torch.tensor([0.0, 2.2, 0.0, 2.5, 0.0, 2.0, 0.0], dtype=torch.float64)  # gripper into the base
+    assert robot.self_collision_distance(folded).item() < 0.0
+    pairs = robot.self_collision_pairs
+    bodies = robot.rigid_bodies
+    _, _, frames = robot._spheres
+    hops = [abs(bodies[robot.frame_names[frames[i]]] - bodies[robot.frame_names[frames[j]]]) for i, j in pairs]
+    assert min(hops) >= robot.config.self_collision_min_hops
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (torch.zeros(9), "last dimension 10"),
+        (torch.zeros(3, 11), "last dimension 10"),
+        (torch.tensor(0.0), "last dimension 10"),
+        (torch.zeros(10, dtype=torch.int64), "float32 or float64"),
+        (torch.zeros(10, dtype=torch.float16), "float32 or float64"),
+        (torch.tensor([0.0] * 9 + [float("nan")]), "NaN or Inf"),
+        (torch.tensor([float("inf")] + [0.0] * 9), "NaN or Inf"),
+        (np.zeros(10), "torch.Tensor"),
+    ],
+)
+def test_bad_input_raises(robot, bad, message):
+    for fn in (robot.link_poses, robot.tcp_pose, robot.surface_points, robot.self_collision_distance):
+        with pytest.raises(ValueError, match=message):
+            fn(bad)
+
+
+def test_bad_config_and_urdf():
+    from m2diffuser_ros.robot import RobotConfig
+
+    with pytest.raises(ValueError, match="surface_points"):
+        RobotConfig(surface_points=0)
+    with pytest.raises(ValueError, match="URDF not found"):
+        RobotModel(RobotConfig(urdf_path="/nonexistent.urdf"))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_matches_cpu(robot):
+    q = home_configuration() + 0.3 * torch.randn(4, 10)
+    torch.testing.assert_close(robot.surface_points(q.cuda(), 128).cpu(), robot.surface_points(q, 128), atol=1e-5, rtol=0)
