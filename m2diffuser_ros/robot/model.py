@@ -345,10 +345,12 @@ def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames:
     return (R @ local.unsqueeze(-1)).squeeze(-1) + t
 
 
-HOME_ARM_DEGREES = (0.0, 15.0, 180.0, -130.0, 0.0, 55.0, 90.0)  # Kinova Gen3 "Home" posture
+# Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning
+# limits; this posture gives the same TCP pose (approach +x at 0.76 m, 0.78 m high) inside them.
+HOME_ARM_DEGREES = (0.0, 15.0, 0.0, 130.0, 0.0, -55.0, -90.0)
 
 
 def home_configuration(dtype=torch.float32) -> torch.Tensor:
-    """Kinova's home posture (10,) at the base origin, used for initial states and the demo."""
+    """Home posture (10,) at the base origin, used for initial states and the demo."""
     arm = [math.radians(a) for a in HOME_ARM_DEGREES]
     return torch.tensor([0.0, 0.0, 0.0, *arm], dtype=dtype)
