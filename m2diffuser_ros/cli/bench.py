@@ -13,6 +13,7 @@ import sys
 
 BENCHMARKS = {
     "kinematics": "m2diffuser_ros.robot.bench",
+    "scene": "m2diffuser_ros.scene.bench",
 }
 
 

@@ -12,6 +12,7 @@ import time
 
 STEPS = [
     "m2diffuser_ros.robot.demo",
+    "m2diffuser_ros.scene.demo",
 ]
 
 

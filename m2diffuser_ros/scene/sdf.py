@@ -1,0 +1,349 @@
+"""Dense signed distance grid of the cropped scene, queried differentiably with torch.
+
+How the sign is decided (a scan only sees surfaces):
+
+- ``from_points``: a voxel holding at least one obstacle point is a *surface voxel* and the zero
+  level of the field. A morphological closing (``gap_closing_iterations``, default 1) patches holes
+  of a voxel or two in the scanned shells before the enclosure test, so a scan with small holes
+  still encloses its solids (patched voxels that touch outside free space stay outside). Free space that no path of free voxels (6-connected) links to the open faces
+  of the grid is *enclosed* (the inside of a closed scanned surface) and negative. The bottom face
+  of the grid counts as closed by default (``floor_closes_volumes``): the floor is cropped away, so
+  a box standing on it is scanned without its bottom and would otherwise never be closed. The
+  magnitude is the exact Euclidean distance (scipy's feature transform) to the nearest surface
+  voxel centre: |error| <= half a voxel diagonal (0.87 voxel) plus the interpolation error.
+  Consequence for thin or one-sided objects (a table top one voxel thick, a wall seen from one
+  side, an open shell): they have no inside, so the field is >= 0 everywhere and only reaches 0
+  on the surface voxels; collision costs must use a positive margin (the CHOMP hinge does), and
+  ``surface_offset`` can inflate every surface by a fixed distance if a negative core is wanted.
+- ``from_occupancy`` (e.g. ground-truth meshes voxelised with trimesh): occupied voxels are solid,
+  the zero level is the boundary between occupied and free voxels (distance to the nearest
+  voxel centre of the other kind minus half a voxel).
+
+Grid convention: ``values[i, j, k]`` is the distance at ``origin + (i, j, k) * voxel_size`` (the
+voxel centre, as trimesh's VoxelGrid ``transform`` defines ``origin``). ``query`` interpolates
+trilinearly with ``grid_sample`` (autograd gives the gradient); outside the box of voxel centres it
+returns the value at the nearest box point plus the distance to the box, so values are continuous,
+grow away from the box and never come from padding.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy import ndimage
+
+from .crop import CropConfig
+from .labels import KNOWN_LABELS, SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT, check_task_segment
+
+_FLOATS = (torch.float32, torch.float64)
+
+
+@dataclass(frozen=True)
+class SDFConfig:
+    """Scene SDF settings.
+
+    voxel_size (m); fill_closed_volumes: make enclosed free space inside (negative);
+    floor_closes_volumes: the grid's bottom face closes volumes (objects standing on the cropped
+    floor); gap_closing_iterations: k > 0 patches holes in scanned shells (and gaps between
+    surfaces) up to about 2k voxels wide before the enclosure test (a scan with small holes still
+    encloses its solids);
+    surface_offset (m): subtracted from every distance (inflates obstacles); bounds_padding (m):
+    margin around the points when no box is given. obstacle_labels_*: scan labels that count as
+    obstacles per task (grasping: scene + target object; placement: scene + placement area, not
+    the held object; goal reaching: everything).
+    """
+
+    voxel_size: float = 0.04
+    fill_closed_volumes: bool = True
+    floor_closes_volumes: bool = True
+    gap_closing_iterations: int = 1
+    surface_offset: float = 0.0
+    bounds_padding: float = 0.2
+    obstacle_labels_grasp: tuple[int, ...] = (0, 1)
+    obstacle_labels_placement: tuple[int, ...] = (0, 2)
+    obstacle_labels_goal: tuple[int, ...] = (0, 1, 2)
+
+    def __post_init__(self):
+        if not float(self.voxel_size) > 0:
+            raise ValueError(f"SDFConfig.voxel_size must be > 0, got {self.voxel_size}")
+        if int(self.gap_closing_iterations) < 0:
+            raise ValueError(f"SDFConfig.gap_closing_iterations must be >= 0, got {self.gap_closing_iterations}")
+        if not (math.isfinite(self.surface_offset) and self.bounds_padding >= 0):
+            raise ValueError(f"SDFConfig.surface_offset must be finite and bounds_padding >= 0, got "
+                             f"{self.surface_offset}, {self.bounds_padding}")
+        for name in ("obstacle_labels_grasp", "obstacle_labels_placement", "obstacle_labels_goal"):
+            labels = tuple(int(v) for v in getattr(self, name))
+            if not labels or not set(labels) <= set(KNOWN_LABELS):
+                raise ValueError(f"SDFConfig.{name} must be a non-empty subset of {list(KNOWN_LABELS)}, got {labels}")
+            object.__setattr__(self, name, labels)
+
+    def obstacle_labels(self, task_segment: int) -> tuple[int, ...]:
+        """The scan labels that count as obstacles for a task segment (1 object, 2 placement, 3 goal)."""
+        segment = check_task_segment(task_segment)
+        return {SEGMENT_OBJECT: self.obstacle_labels_grasp, SEGMENT_PLACEMENT: self.obstacle_labels_placement,
+                SEGMENT_GOAL: self.obstacle_labels_goal}[segment]
+
+
+def grid_geometry(lower: np.ndarray, upper: np.ndarray, voxel_size: float) -> tuple[np.ndarray, tuple[int, int, int]]:
+    """Voxel-centre origin (3,) and shape (X, Y, Z) of a grid covering [lower, upper] (at least 2 per axis)."""
+    extent = np.asarray(upper, np.float64) - np.asarray(lower, np.float64)
+    if extent.shape != (3,) or not (extent > 0).all():
+        raise ValueError(f"SDF box needs lower < upper on every axis, got lower {lower}, upper {upper}")
+    shape = np.maximum(np.ceil(extent / voxel_size - 1e-6).astype(np.int64), 2)
+    return np.asarray(lower, np.float64) + 0.5 * voxel_size, (int(shape[0]), int(shape[1]), int(shape[2]))
+
+
+def voxelize_points(points: np.ndarray, origin: np.ndarray, voxel_size: float, shape: tuple[int, int, int]) -> np.ndarray:
+    """(X, Y, Z) bool: voxels holding at least one of points (N, 3); points outside are ignored."""
+    points = np.asarray(points)
+    corner = origin - 0.5 * voxel_size
+    index = [np.floor((points[:, a] - corner[a]) / voxel_size).astype(np.int64) for a in range(3)]
+    keep = np.ones(points.shape[0], dtype=bool)
+    for axis in range(3):  # per column: much faster than reducing an (N, 3) array along axis 1
+        keep &= (index[axis] >= 0) & (index[axis] < shape[axis])
+    occupancy = np.zeros(shape, dtype=bool)
+    occupancy[tuple(np.compress(keep, i) for i in index)] = True
+    return occupancy
+
+
+def close_gaps(surface: np.ndarray, iterations: int) -> np.ndarray:
+    """Morphological closing with a (2k+1)^3 cube: ``surface`` plus holes and gaps up to about 2k voxels wide.
+
+    Separable max/min filters (scipy.ndimage) are the cube's dilation/erosion; the erosion treats
+    the outside of the grid as occupied, so surfaces touching the grid faces are not eaten away.
+    """
+    if iterations <= 0:
+        return surface
+    size = 2 * iterations + 1
+    dilated = ndimage.maximum_filter(surface, size=size, mode="constant", cval=False)
+    return surface | ndimage.minimum_filter(dilated, size=size, mode="constant", cval=True)
+
+
+def enclosed_volume(blocked: np.ndarray, floor_closed: bool = True) -> np.ndarray:
+    """(X, Y, Z) bool: free voxels that no 6-connected path of free voxels links to an open grid face.
+
+    Free voxels are split into components (scipy.ndimage.label); those touching an open face are
+    outside. The bottom face is closed when ``floor_closed``.
+    """
+    components, count = ndimage.label(~blocked)
+    faces = [components[0], components[-1], components[:, 0], components[:, -1], components[:, :, -1]]
+    if not floor_closed:
+        faces.append(components[:, :, 0])
+    outside = np.zeros(count + 1, dtype=bool)
+    outside[np.unique(np.concatenate([f.reshape(-1) for f in faces]))] = True
+    outside[0] = True  # label 0: blocked voxels
+    return ~outside[components]
+
+
+def inside_voxels(surface: np.ndarray, floor_closed: bool = True, closing_iterations: int = 1) -> np.ndarray:
+    """(X, Y, Z) bool: the inside of the closed scanned surfaces, surface voxels excluded.
+
+    The enclosure test runs on the gap-closed surface. A voxel the closing added is inside unless
+    it touches outside free space: a patched hole in a shell or a notch of a voxelised curved
+    surface stays outside (a small positive distance), the core of a thin solid whose two faces the
+    closing merged stays inside.
+    """
+    blocked = close_gaps(surface, closing_iterations)
+    enclosed = enclosed_volume(blocked, floor_closed)
+    if blocked is surface:
+        return enclosed
+    outside_free = ~blocked & ~enclosed
+    touches_outside = ndimage.binary_dilation(outside_free)
+    return enclosed | (blocked & ~surface & ~touches_outside)
+
+
+def distance_to_voxels(target: np.ndarray, voxel_size: float) -> np.ndarray:
+    """(X, Y, Z) float32 Euclidean distance (m) from every voxel centre to the nearest ``target`` voxel centre."""
+    nearest = ndimage.distance_transform_edt(~target, return_distances=False, return_indices=True)
+    offset = (nearest - np.indices(target.shape, dtype=nearest.dtype)).astype(np.float32)
+    return np.sqrt(np.einsum("i...,i...->...", offset, offset)) * np.float32(voxel_size)
+
+
+def _box_of(box, points: np.ndarray, padding: float) -> tuple[np.ndarray, np.ndarray]:
+    if box is None:
+        if points.shape[0] == 0:
+            raise ValueError("SceneSDF.from_points needs a box when there are no points")
+        return points.min(axis=0) - padding, points.max(axis=0) + padding
+    if isinstance(box, CropConfig):
+        return box.lower, box.upper
+    lower, upper = (np.asarray(b, np.float64).reshape(3) for b in box)
+    return lower, upper
+
+
+class SceneSDF:
+    """Signed distance grid ``values`` (X, Y, Z) with voxel-centre ``origin`` (3,) and ``voxel_size``.
+
+    ``query(points (..., 3)) -> (...)`` in metres, differentiable; float32/float64, CPU/CUDA.
+    """
+
+    def __init__(self, values: torch.Tensor | np.ndarray, origin, voxel_size: float, build_ms: float = 0.0,
+                 stats: dict | None = None):
+        values = torch.as_tensor(values)
+        if values.dtype not in _FLOATS:
+            values = values.to(torch.float32)
+        if values.ndim != 3 or min(values.shape) < 2:
+            raise ValueError(f"SDF values must be shaped (X, Y, Z) with at least 2 voxels per axis, got {tuple(values.shape)}")
+        if not float(voxel_size) > 0:
+            raise ValueError(f"voxel_size must be > 0, got {voxel_size}")
+        origin = torch.as_tensor(origin, dtype=values.dtype, device=values.device).reshape(-1)
+        if origin.shape != (3,):
+            raise ValueError(f"origin must have 3 elements, got {tuple(origin.shape)}")
+        self.voxel_size = float(voxel_size)
+        self.build_ms = float(build_ms)
+        self.stats = dict(stats or {})
+        self._grid = values.permute(2, 1, 0).contiguous()[None, None]  # (1, 1, Z, Y, X): grid_sample's (D, H, W)
+        self.origin = origin
+        self._upper = origin + (torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1) * voxel_size
+        self._scale = 2.0 / (self._upper - self.origin)
+        self._offset = -self.origin * self._scale - 1.0
+        self._copies: dict[tuple[torch.device, torch.dtype], SceneSDF] = {}
+
+    # --- construction -------------------------------------------------------------------------
+    @classmethod
+    def from_points(cls, points_base: np.ndarray, config: SDFConfig | None = None, box=None) -> SceneSDF:
+        """Build from obstacle points (N, 3) in the base frame.
+
+        box: a CropConfig, a (lower (3,), upper (3,)) pair, or None (the points' bounds padded by
+        ``config.bounds_padding``). Points outside the box are ignored. With no point inside the
+        box every value is the grid diagonal (no obstacle known within it).
+        """
+        start = time.perf_counter()
+        config = config or SDFConfig()
+        points = np.asarray(points_base)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points_base must be shaped (N, 3), got {points.shape}")
+        finite = np.isfinite(points)
+        points = np.compress(finite[:, 0] & finite[:, 1] & finite[:, 2], points, axis=0)
+        lower, upper = _box_of(box, points, config.bounds_padding)
+        origin, shape = grid_geometry(lower, upper, config.voxel_size)
+        surface = voxelize_points(points, origin, config.voxel_size, shape)
+        inside = np.zeros(shape, bool)
+        if config.fill_closed_volumes and surface.any():
+            inside = inside_voxels(surface, config.floor_closes_volumes, config.gap_closing_iterations)
+        if surface.any():
+            distance = distance_to_voxels(surface, config.voxel_size)
+        else:
+            distance = np.full(shape, np.linalg.norm((np.asarray(shape) - 1) * config.voxel_size), np.float32)
+        values = np.where(inside, -distance, distance) - np.float32(config.surface_offset)
+        stats = {"surface_voxels": int(surface.sum()), "inside_voxels": int(inside.sum()), "points": int(points.shape[0])}
+        return cls(torch.from_numpy(values), origin, config.voxel_size, (time.perf_counter() - start) * 1e3, stats)
+
+    @classmethod
+    def from_occupancy(cls, occupancy: np.ndarray, origin, voxel_size: float, fill_closed_volumes: bool = False,
+                       floor_closes_volumes: bool = False) -> SceneSDF:
+        """Build from solid occupancy (X, Y, Z) bool; ``origin`` is the centre of voxel (0, 0, 0).
+
+        The zero level is the boundary between occupied and free voxels. fill_closed_volumes also
+        makes enclosed free space solid (for surface-only voxelisations).
+        """
+        start = time.perf_counter()
+        occupancy = np.asarray(occupancy)
+        if occupancy.ndim != 3 or min(occupancy.shape) < 2:
+            raise ValueError(f"occupancy must be shaped (X, Y, Z) with at least 2 voxels per axis, got {occupancy.shape}")
+        if occupancy.dtype != bool:
+            raise ValueError(f"occupancy must be a bool array, got {occupancy.dtype}")
+        origin = np.asarray(origin, dtype=np.float64).reshape(-1)
+        if origin.shape != (3,) or not np.isfinite(origin).all():
+            raise ValueError(f"origin must be 3 finite numbers, got {origin}")
+        if fill_closed_volumes and occupancy.any():
+            occupancy = occupancy | enclosed_volume(occupancy, floor_closes_volumes)
+        half = np.float32(0.5 * voxel_size)
+        diagonal = np.float32(np.linalg.norm((np.asarray(occupancy.shape) - 1) * voxel_size))
+        outside = distance_to_voxels(occupancy, voxel_size) - half if occupancy.any() else np.full(occupancy.shape, diagonal)
+        inside = distance_to_voxels(~occupancy, voxel_size) - half if not occupancy.all() else np.full(occupancy.shape, diagonal)
+        values = np.where(occupancy, -inside, outside)
+        stats = {"occupied_voxels": int(occupancy.sum())}
+        return cls(torch.from_numpy(values), origin, voxel_size, (time.perf_counter() - start) * 1e3, stats)
+
+    # --- properties ---------------------------------------------------------------------------
+    @property
+    def values(self) -> torch.Tensor:
+        """(X, Y, Z) distances at the voxel centres (a view)."""
+        return self._grid[0, 0].permute(2, 1, 0)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return tuple(self.values.shape)
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return self._grid.dtype
+
+    @property
+    def device(self) -> torch.device:
+        return self._grid.device
+
+    @property
+    def lower(self) -> torch.Tensor:
+        """(3,) first voxel centre (the box where values are interpolated, not extended)."""
+        return self.origin
+
+    @property
+    def upper(self) -> torch.Tensor:
+        """(3,) last voxel centre."""
+        return self._upper
+
+    def to(self, device=None, dtype: torch.dtype | None = None) -> SceneSDF:
+        """A copy on ``device`` in ``dtype`` (float32 or float64); self if nothing changes."""
+        device = torch.device(device) if device is not None else self.device
+        if device.type == "cuda" and device.index is None:
+            device = torch.device("cuda", torch.cuda.current_device())
+        dtype = dtype or self.dtype
+        if dtype not in _FLOATS:
+            raise ValueError(f"SceneSDF dtype must be float32 or float64, got {dtype}")
+        if device == self.device and dtype == self.dtype:
+            return self
+        copy = SceneSDF(self.values.to(device=device, dtype=dtype), self.origin.to(device=device, dtype=dtype),
+                        self.voxel_size, self.build_ms, self.stats)
+        return copy
+
+    def _on(self, device: torch.device, dtype: torch.dtype) -> SceneSDF:
+        if device == self.device and dtype == self.dtype:
+            return self
+        key = (device, dtype)
+        if key not in self._copies:
+            self._copies[key] = self.to(device, dtype)
+        return self._copies[key]
+
+    # --- queries ------------------------------------------------------------------------------
+    def query(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distance (m) at points (..., 3) in the base frame -> (...), differentiable.
+
+        Runs on the points' device and dtype (a copy of the grid is made there once and kept).
+        """
+        if not isinstance(points, torch.Tensor):
+            raise ValueError(f"points must be a torch.Tensor shaped (..., 3), got {type(points).__name__}")
+        if points.ndim == 0 or points.shape[-1] != 3:
+            raise ValueError(f"points must be shaped (..., 3), got {tuple(points.shape)}")
+        if points.dtype not in _FLOATS:
+            raise ValueError(f"points must be float32 or float64, got {points.dtype}")
+        sdf = self._on(points.device, points.dtype)
+        flat = points.reshape(-1, 3)
+        if flat.shape[0] == 0:
+            return points.new_zeros(points.shape[:-1])
+        coords = torch.addcmul(sdf._offset, flat, sdf._scale)  # grid_sample's [-1, 1] coordinates
+        value = F.grid_sample(sdf._grid, coords.view(1, -1, 1, 1, 3), mode="bilinear", padding_mode="border",
+                              align_corners=True).view(-1)
+        # border padding already clamps to the box of voxel centres; add the distance to that box. On
+        # the CPU, skip it when every point is inside (checking would cost a device sync on CUDA).
+        if flat.device.type != "cpu" or not bool(((flat >= sdf.origin) & (flat <= sdf._upper)).all()):
+            value = value + torch.linalg.vector_norm(flat - flat.clamp(sdf.origin, sdf._upper), dim=-1)
+        return value.view(points.shape[:-1])
+
+    def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(distance (...), gradient (..., 3)) at points (..., 3), detached from any outer graph."""
+        p = points.detach().requires_grad_(True)
+        with torch.enable_grad():
+            d = self.query(p)
+            (grad,) = torch.autograd.grad(d.sum(), p)
+        return d.detach(), grad
+
+    def __repr__(self) -> str:
+        lo, hi = self.origin.tolist(), self._upper.tolist()
+        return (f"SceneSDF(shape={self.shape}, voxel_size={self.voxel_size}, lower={[round(v, 3) for v in lo]}, "
+                f"upper={[round(v, 3) for v in hi]}, dtype={self.dtype}, device={self.device})")
