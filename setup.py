@@ -11,8 +11,15 @@ from setuptools import find_packages, setup
 PACKAGE = "m2diffuser_ros"
 
 CONSOLE_SCRIPTS = [
+    "m2diffuser-datagen = m2diffuser_ros.data.cli:main",
     "m2diffuser-demo = m2diffuser_ros.cli.demo:main",
     "m2diffuser-bench = m2diffuser_ros.cli.bench:main",
+    "planner_node = m2diffuser_ros.ros.cli:planner_node_main",
+    "vicon_standin = m2diffuser_ros.ros.cli:vicon_standin_main",
+    "scan_publisher = m2diffuser_ros.ros.cli:scan_publisher_main",
+    "m2diffuser-sim = m2diffuser_ros.ros.cli:sim_main",
+    "m2diffuser-train = m2diffuser_ros.train.cli:main",
+    "m2diffuser-eval = m2diffuser_ros.eval.cli:main",
 ]
 
 setup(
@@ -27,6 +34,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/urdf", glob(f"{PACKAGE}/robot/urdf/*.urdf")),
+        (f"share/{PACKAGE}/models/m2diffuser_cpu", glob("models/m2diffuser_cpu/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

@@ -13,7 +13,10 @@ import sys
 
 BENCHMARKS = {
     "kinematics": "m2diffuser_ros.robot.bench",
+    "node": "m2diffuser_ros.ros.bench",
     "scene": "m2diffuser_ros.scene.bench",
+    "sampler": "m2diffuser_ros.diffusion.bench",
+    "plan": "m2diffuser_ros.planner.bench",
 }
 
 

@@ -13,6 +13,11 @@ import time
 STEPS = [
     "m2diffuser_ros.robot.demo",
     "m2diffuser_ros.scene.demo",
+    "m2diffuser_ros.data.demo",
+    "m2diffuser_ros.diffusion.demo",  # samples with the shipped model (models/m2diffuser_cpu)
+    "m2diffuser_ros.planner.demo",  # guided plans with validity reports
+    "m2diffuser_ros.eval.demo",  # a small benchmark table on one test task
+    "m2diffuser_ros.ros.demo",  # keep last: the whole ROS loop
 ]
 
 

@@ -196,6 +196,12 @@ class RobotModel:
         frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], poses.new_zeros(0, dtype=torch.long))
         return transform_points_per_frame(poses, local, frames)
 
+    def surface_points_on_base(self, count: int | None = None) -> np.ndarray:
+        """(count,) bool: which surface points belong to the base body (they stand on the floor)."""
+        _, frames = self.local_surface_points(count)
+        base_body = self.rigid_bodies["base_link"]
+        return np.array([self.rigid_bodies[self.frame_names[f]] == base_body for f in frames])
+
     # ------------------------------------------------------------------ gripper
     @cached_property
     def _gripper_primitives_tcp(self) -> list[tuple[Primitive, float]]:

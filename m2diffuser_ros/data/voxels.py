@@ -1,0 +1,180 @@
+"""Privileged geometry for the expert: solid occupancy of the ground-truth meshes and its SDFs.
+
+Occupancy grids are aligned to a world lattice whose voxel centres are integer multiples of the
+pitch (that is also trimesh's voxelisation lattice, so mesh voxels drop in without resampling).
+Analytic boxes are filled exactly (voxel centre inside the box); other meshes go through trimesh's
+surface voxelisation + hole filling. A count grid (how many parts cover a voxel) lets one object be
+removed from a patch without punching holes in the support it stands on.
+
+The SDFs themselves are the scene package's ``SceneSDF.from_occupancy``; ``CompositeSDF`` only
+switches between a global grid and a local patch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import trimesh
+
+from ..scene.sdf import SceneSDF
+from .layouts import Layout, Part
+
+
+@dataclass(frozen=True)
+class GridFrame:
+    """A lattice box: origin (3,) is the centre of voxel (0, 0, 0); shape (3,) voxels; pitch (m)."""
+
+    origin: np.ndarray
+    shape: tuple[int, int, int]
+    pitch: float
+
+    @classmethod
+    def covering(cls, lo, hi, pitch: float) -> GridFrame:
+        i0 = np.floor(np.asarray(lo, float) / pitch).astype(int)
+        i1 = np.ceil(np.asarray(hi, float) / pitch).astype(int)
+        return cls(i0 * pitch, tuple(int(n) for n in (i1 - i0 + 1)), float(pitch))
+
+    @property
+    def index0(self) -> np.ndarray:
+        return np.round(self.origin / self.pitch).astype(int)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.origin + (np.asarray(self.shape) - 1) * self.pitch
+
+    def centres(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
+        """Voxel centres of the local index box [i0, i1) -> (nx, ny, nz, 3)."""
+        axes = [self.origin[k] + self.pitch * np.arange(i0[k], i1[k]) for k in range(3)]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+
+
+def _box_voxels(frame: GridFrame, box: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """Local index box and mask of the voxels whose centres lie inside an upright box."""
+    cx, cy, cz, sx, sy, sz, yaw = box
+    c, s = np.cos(yaw), np.sin(yaw)
+    hx, hy = abs(c) * sx / 2 + abs(s) * sy / 2, abs(s) * sx / 2 + abs(c) * sy / 2
+    lo = np.array([cx - hx, cy - hy, cz - sz / 2])
+    hi = np.array([cx + hx, cy + hy, cz + sz / 2])
+    i0 = np.clip(np.ceil((lo - frame.origin) / frame.pitch - 1e-9).astype(int), 0, frame.shape)
+    i1 = np.clip(np.floor((hi - frame.origin) / frame.pitch + 1e-9).astype(int) + 1, 0, frame.shape)
+    if (i1 <= i0).any():
+        return None
+    p = frame.centres(i0, i1) - np.array([cx, cy, cz])
+    u = c * p[..., 0] + s * p[..., 1]
+    v = -s * p[..., 0] + c * p[..., 1]
+    eps = 1e-9
+    mask = (np.abs(u) <= sx / 2 + eps) & (np.abs(v) <= sy / 2 + eps) & (np.abs(p[..., 2]) <= sz / 2 + eps)
+    return np.stack([i0, i1]), mask
+
+
+def _mesh_voxels(frame: GridFrame, mesh: trimesh.Trimesh) -> np.ndarray:
+    """(N, 3) local indices of the solid voxels of a mesh (trimesh surface voxels + fill)."""
+    vox = mesh.voxelized(frame.pitch).fill()
+    pts = vox.points
+    idx = np.round((pts - frame.origin) / frame.pitch).astype(int)
+    keep = ((idx >= 0) & (idx < np.asarray(frame.shape))).all(1)
+    return idx[keep]
+
+
+def rasterize(frame: GridFrame, parts: list[Part]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Count grid (uint8, frame.shape) of the parts and, per object owner, its (N, 3) voxel indices."""
+    count = np.zeros(frame.shape, np.uint8)
+    owned: dict[str, list[np.ndarray]] = {}
+    lo, hi = frame.origin - frame.pitch, frame.upper + frame.pitch
+    for part in parts:
+        b = part.mesh.bounds
+        if (b[1] < lo).any() or (b[0] > hi).any():
+            continue
+        if part.box is not None:
+            res = _box_voxels(frame, part.box)
+            if res is None:
+                continue
+            (i0, i1), mask = res
+            count[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] += mask
+            if part.group == "object":
+                owned.setdefault(part.owner, []).append(np.argwhere(mask) + i0)
+        else:
+            idx = np.unique(_mesh_voxels(frame, part.mesh), axis=0)
+            np.add.at(count, tuple(idx.T), 1)
+            if part.group == "object":
+                owned.setdefault(part.owner, []).append(idx)
+    return count, {k: np.unique(np.concatenate(v), axis=0) for k, v in owned.items()}
+
+
+def occupancy_sdf(frame: GridFrame, occupancy: np.ndarray) -> SceneSDF:
+    return SceneSDF.from_occupancy(occupancy, frame.origin.astype(np.float64), frame.pitch)
+
+
+class CompositeSDF:
+    """A global SDF with local patches overriding it inside their inner boxes.
+
+    Inside ``inner_lo..inner_hi`` of a patch the patch's value is used; elsewhere the global one.
+    Valid for distances below the patch margin (callers only use hinge values below it).
+    """
+
+    def __init__(self, base: SceneSDF, patches: list[tuple[SceneSDF, np.ndarray, np.ndarray]] = ()):
+        self.base = base
+        self.patches = [(sdf, torch.as_tensor(lo, dtype=torch.float32), torch.as_tensor(hi, dtype=torch.float32))
+                        for sdf, lo, hi in patches]
+
+    def query(self, points: torch.Tensor) -> torch.Tensor:
+        """Signed distances (...) for world points (..., 3)."""
+        d = self.base.query(points)
+        for sdf, lo, hi in self.patches:
+            inside = ((points >= lo.to(points)) & (points <= hi.to(points))).all(-1)
+            if inside.any():
+                d = torch.where(inside, sdf.query(points), d)
+        return d
+
+
+@dataclass
+class LayoutGeometry:
+    """Per-layout privileged geometry: the global count grid, its SDF and per-object patches."""
+
+    layout: Layout
+    frame: GridFrame
+    count: np.ndarray
+    object_voxels: dict[str, np.ndarray]
+    sdf: SceneSDF
+    patch_margin: float
+    fine_pitch: float
+
+    @classmethod
+    def build(cls, layout: Layout, pitch: float = 0.02, z_max: float = 2.0, patch_margin: float = 0.1,
+              fine_pitch: float = 0.005) -> LayoutGeometry:
+        W, D, _ = layout.room
+        t = 0.12
+        frame = GridFrame.covering([-t, -t, 0.0], [W + t, D + t, z_max], pitch)
+        solids = [p for p in layout.parts if p.group != "floor"]
+        count, owned = rasterize(frame, solids)
+        return cls(layout, frame, count, owned, occupancy_sdf(frame, count > 0), patch_margin, fine_pitch)
+
+    def without_object(self, object_id: str, reach: float = 0.35) -> CompositeSDF:
+        """Obstacle SDF of the layout with ``object_id`` removed (a local patch around it)."""
+        obj = self.layout.object(object_id)
+        lo, hi = obj.world_mesh.bounds
+        lo = np.maximum(lo - reach, self.frame.origin)
+        hi = np.minimum(hi + reach, self.frame.upper)
+        i0 = np.floor((lo - self.frame.origin) / self.frame.pitch).astype(int)
+        i1 = np.ceil((hi - self.frame.origin) / self.frame.pitch).astype(int) + 1
+        sub = self.count[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]].astype(np.int16)
+        idx = self.object_voxels.get(object_id, np.zeros((0, 3), int)) - i0
+        ok = ((idx >= 0) & (idx < np.asarray(sub.shape))).all(1)
+        np.subtract.at(sub, tuple(idx[ok].T), 1)
+        pframe = GridFrame(self.frame.origin + i0 * self.frame.pitch, sub.shape, self.frame.pitch)
+        patch = occupancy_sdf(pframe, sub > 0)
+        m = self.patch_margin
+        return CompositeSDF(self.sdf, [(patch, pframe.origin + m, pframe.upper - m)])
+
+    def object_sdf(self, object_id: str, margin: float = 0.06) -> SceneSDF:
+        """Fine SDF of one object alone (fine_pitch voxels, ``margin`` around its box)."""
+        obj = self.layout.object(object_id)
+        lo, hi = obj.world_mesh.bounds
+        frame = GridFrame.covering(lo - margin, hi + margin, self.fine_pitch)
+        count, _ = rasterize(frame, self.layout.object_parts[object_id])
+        return occupancy_sdf(frame, count > 0)
+
+    def obstacles(self) -> CompositeSDF:
+        return CompositeSDF(self.sdf)

@@ -1,0 +1,89 @@
+"""DDPM noise schedule (Ho et al. 2020) in closed form, and the affine joint normaliser.
+
+Timestep indices are 0-based: index i is the paper's t = i + 1, so i = 0 is the last denoising
+step (ᾱ_{-1} := 1) and i = T - 1 the first. Tables are computed in float64 and cast on use.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .config import DiffusionConfig, NormalizationConfig
+
+
+class DDPMSchedule:
+    """β_t, α_t, ᾱ_t and the posterior q(τ_{t-1} | τ_t, τ_0) of a linear-β DDPM."""
+
+    def __init__(self, config: DiffusionConfig | None = None):
+        self.config = config or DiffusionConfig()
+        T = self.config.num_steps
+        self.num_steps = T
+        self.betas = torch.linspace(self.config.beta_start, self.config.beta_end, T, dtype=torch.float64)
+        self.alphas = 1.0 - self.betas
+        self.alphas_cumprod = torch.cumprod(self.alphas, 0)
+        self.alphas_cumprod_prev = torch.cat([torch.ones(1, dtype=torch.float64), self.alphas_cumprod[:-1]])
+        # posterior q(τ_{t-1} | τ_t, τ_0) = N(c0 τ_0 + ct τ_t, β̃_t)
+        self.posterior_variance = self.betas * (1.0 - self.alphas_cumprod_prev) / (1.0 - self.alphas_cumprod)
+        # β̃ at i = 0 is exactly 0; the "clipped" log-variance reuses β̃ at i = 1 there (Ho et al.'s code)
+        self.posterior_log_variance_clipped = torch.log(torch.cat([self.posterior_variance[1:2], self.posterior_variance[1:]]))
+        self.posterior_mean_coef_x0 = self.betas * self.alphas_cumprod_prev.sqrt() / (1.0 - self.alphas_cumprod)
+        self.posterior_mean_coef_xt = (1.0 - self.alphas_cumprod_prev) * self.alphas.sqrt() / (1.0 - self.alphas_cumprod)
+        self._cache: dict[tuple, dict[str, torch.Tensor]] = {}
+
+    def table(self, name: str, like: torch.Tensor) -> torch.Tensor:
+        """One of the (T,) tables above in the dtype and on the device of ``like``."""
+        key = (like.dtype, str(like.device))
+        tables = self._cache.setdefault(key, {})
+        if name not in tables:
+            tables[name] = getattr(self, name).to(dtype=like.dtype, device=like.device)
+        return tables[name]
+
+    def _at(self, name: str, t: torch.Tensor | int, like: torch.Tensor) -> torch.Tensor:
+        """Table values at timesteps t (int or (B,) long) shaped to broadcast against ``like`` (B, ...)."""
+        values = self.table(name, like)
+        if isinstance(t, int):
+            return values[t]
+        return values[t].reshape(-1, *([1] * (like.ndim - 1)))
+
+    def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """Forward diffusion τ_t = sqrt(ᾱ_t) τ_0 + sqrt(1 - ᾱ_t) ε (Alg. 1 line 3)."""
+        abar = self._at("alphas_cumprod", t, x0)
+        return abar.sqrt() * x0 + (1.0 - abar).sqrt() * noise
+
+    def predict_x0(self, x_t: torch.Tensor, t: torch.Tensor | int, eps: torch.Tensor) -> torch.Tensor:
+        """τ̂_0 = (τ_t - sqrt(1 - ᾱ_t) ε̂) / sqrt(ᾱ_t)."""
+        abar = self._at("alphas_cumprod", t, x_t)
+        return (x_t - (1.0 - abar).sqrt() * eps) / abar.sqrt()
+
+    def posterior_mean(self, x0: torch.Tensor, x_t: torch.Tensor, t: torch.Tensor | int) -> torch.Tensor:
+        """Mean of q(τ_{t-1} | τ_t, τ_0); with the unclipped τ̂_0 it equals Eq. (4) of the paper."""
+        return self._at("posterior_mean_coef_x0", t, x_t) * x0 + self._at("posterior_mean_coef_xt", t, x_t) * x_t
+
+    def posterior_variance_at(self, t: torch.Tensor | int, like: torch.Tensor) -> torch.Tensor:
+        """Σ_t used for sampling and guidance: exp(clipped log β̃_t) (β̃ at i = 1 stands in at i = 0)."""
+        return self._at("posterior_log_variance_clipped", t, like).exp()
+
+
+class JointNormalizer:
+    """q ↦ 2 (q - lower) / (upper - lower) - 1, per joint; exact inverse ``unnormalize``."""
+
+    def __init__(self, config: NormalizationConfig | None = None):
+        self.config = config or NormalizationConfig()
+        self.lower = torch.tensor(self.config.lower, dtype=torch.float64)
+        self.upper = torch.tensor(self.config.upper, dtype=torch.float64)
+
+    def _bounds(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.lower.to(like.device, like.dtype), self.upper.to(like.device, like.dtype)
+
+    def normalize(self, q: torch.Tensor) -> torch.Tensor:
+        lo, hi = self._bounds(q)
+        return 2.0 * (q - lo) / (hi - lo) - 1.0
+
+    def unnormalize(self, x: torch.Tensor) -> torch.Tensor:
+        lo, hi = self._bounds(x)
+        return (x + 1.0) * 0.5 * (hi - lo) + lo
+
+    def scale(self, like: torch.Tensor) -> torch.Tensor:
+        """(10,) d q / d x: multiply a normalised step by it to get joint units (chain rule for guidance)."""
+        lo, hi = self._bounds(like)
+        return 0.5 * (hi - lo)

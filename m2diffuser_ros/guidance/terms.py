@@ -1,0 +1,237 @@
+"""Costs and energies of the guided sampler (paper Eq. 10-17), all sharing one signature.
+
+``term(kin, observation, task) -> TermValue`` with ``kin`` the TrajectoryKinematics of the batch,
+``observation`` the SceneObservation (its ``sdf`` answers signed distances in the base frame), and
+``task`` a GoalTask / GraspTask / PlaceTask. ``TermValue.value`` is (B,) — one value per trajectory,
+differentiable with respect to ``kin.q`` — and ``diagnostics`` holds detached per-term figures.
+Every term also carries its guidance ``weight`` λ and ``active_below``, the schedule of the
+denoising steps at which it acts (the guided sampler reads both; the terms ignore them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from ..tasks import GoalTask, GraspTask, PlaceTask, TaskType
+from .state import TrajectoryKinematics
+
+
+@dataclass
+class TermValue:
+    """One term's value per trajectory and its detached diagnostics."""
+
+    value: torch.Tensor  # (B,)
+    diagnostics: dict[str, torch.Tensor] = field(default_factory=dict)
+
+
+def chomp_hinge(distance: torch.Tensor, margin: float) -> torch.Tensor:
+    """CHOMP collision potential Φ of Eq. 11 for signed distances (any shape).
+
+    -d + ε/2 inside (d < 0), (d - ε)² / (2ε) within the margin, 0 beyond it. C¹ at 0 and ε.
+    """
+    inside = -distance + 0.5 * margin
+    near = (distance - margin).square() / (2.0 * margin)
+    return torch.where(distance < 0, inside, torch.where(distance <= margin, near, torch.zeros_like(distance)))
+
+
+def scene_distance(sdf, points: torch.Tensor, robot, floor_height: float | None) -> torch.Tensor:
+    """Signed distance (..., N) of robot surface points (..., N, 3) to the scene SDF and, for points
+    off the base body, to the floor plane z = floor_height (the crop removes the floor from scans)."""
+    d = sdf.query(points)
+    if floor_height is None:
+        return d
+    on_base = torch.as_tensor(robot.surface_points_on_base(points.shape[-2]), device=points.device)
+    floor = torch.where(on_base, torch.full_like(d, float("inf")), points[..., 2] - floor_height)
+    return torch.minimum(d, floor)
+
+
+def chamfer_squared(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Symmetric chamfer of Eq. 16-17 with squared distances, averaged per side: (B,N,3),(B|1,M,3) -> (B,)."""
+    d = torch.cdist(a, b.expand(a.shape[0], -1, -1)).square()
+    return d.min(dim=2).values.mean(-1) + d.min(dim=1).values.mean(-1)
+
+
+@dataclass(frozen=True)
+class CollisionCost:
+    """Eq. 10-11 on the scene SDF at the robot surface points, summed over points and waypoints.
+
+    margin: ε_c (m). skip_last_for: task types whose last waypoint is allowed contact (grasping).
+    floor_height: the crop removes the floor from the scan, so the floor plane z = floor_height of
+    the base frame is added as an obstacle for every point off the base body (None: no floor).
+    """
+
+    margin: float = 0.03
+    skip_last_for: tuple[int, ...] = (int(TaskType.GRASP),)
+    floor_height: float | None = 0.0
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "collision"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        pts = kin.surface
+        if int(task.type) in self.skip_last_for:
+            pts = pts[:, :-1]
+        d = scene_distance(observation.sdf, pts, kin.robot, self.floor_height)  # (B, H', N)
+        cost = chomp_hinge(d, self.margin).sum((-1, -2))
+        return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
+
+
+@dataclass(frozen=True)
+class SmoothnessCost:
+    """Eq. 12: squared second differences along the horizon, base and arm DoFs weighted separately."""
+
+    base_weight: float = 1.0
+    arm_weight: float = 1.0
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "smoothness"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        acc = kin.q[:, 2:] - 2.0 * kin.q[:, 1:-1] + kin.q[:, :-2]  # (B, H-2, 10)
+        sq = acc.square()
+        cost = self.base_weight * sq[..., :3].sum((-1, -2)) + self.arm_weight * sq[..., 3:].sum((-1, -2))
+        return TermValue(cost, {"max_acceleration": acc.detach().abs().flatten(1).max(-1).values})
+
+
+@dataclass(frozen=True)
+class JointLimitCost:
+    """Eq. 13-14: squared violation of the limits shrunk by the margin ε_l, summed over waypoints."""
+
+    margin: float = 0.02
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "joint_limits"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        lim = kin.robot.joint_limits(kin.q.dtype, kin.q.device)
+        lower, upper = lim[:, 0] + self.margin, lim[:, 1] - self.margin
+        violation = torch.relu(lower - kin.q) + torch.relu(kin.q - upper)
+        return TermValue(violation.square().sum((-1, -2)), {"max_violation": violation.detach().flatten(1).max(-1).values})
+
+
+@dataclass(frozen=True)
+class StepLimitCost:
+    """Squared excess of |q[h+1] - q[h]| over the per-waypoint step limits (velocity limits)."""
+
+    scale: float = 1.0
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "step_limits"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        limit = kin.robot.step_limits(kin.q.dtype, kin.q.device) * self.scale
+        excess = torch.relu((kin.q[:, 1:] - kin.q[:, :-1]).abs() - limit)
+        return TermValue(excess.square().sum((-1, -2)), {"max_excess": excess.detach().flatten(1).max(-1).values})
+
+
+@dataclass(frozen=True)
+class SelfCollisionCost:
+    """Squared hinge on sphere-pair distances below ``margin`` (non-adjacent links), summed."""
+
+    margin: float = 0.01
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "self_collision"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        d = kin.cached("self_pairs", lambda: kin.robot.self_collision_pair_distances(kin.q, poses=kin.poses))
+        cost = torch.relu(self.margin - d).square().sum((-1, -2))
+        return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
+
+
+@dataclass(frozen=True)
+class GoalEnergy:
+    """Eq. 17 between the gripper points at q_{H-1} and the gripper rendered at the goal pose.
+
+    mode "chamfer" is the paper's symmetric chamfer. "paired" (the default) uses that both clouds
+    are the same gripper points posed twice: the mean squared distance between corresponding
+    points, zero exactly at the goal pose and more sensitive to orientation (the chamfer of a small,
+    nearly symmetric gripper weighs a 90° roll about 3x less). points: gripper points per cloud.
+    """
+
+    points: int = 128
+    mode: str = "paired"
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "goal"
+
+    def __post_init__(self):
+        if self.mode not in ("paired", "chamfer"):
+            raise ValueError(f"GoalEnergy.mode must be 'paired' or 'chamfer', got {self.mode!r}")
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task: GoalTask) -> TermValue:
+        local = kin.cached("gripper_local", lambda: torch.as_tensor(
+            kin.robot.gripper_points_local(self.points), dtype=kin.q.dtype, device=kin.q.device))
+        goal = torch.as_tensor(task.goal_pose, dtype=kin.q.dtype, device=kin.q.device)
+        tcp = kin.final_tcp
+        ours = local @ tcp[:, :3, :3].transpose(-1, -2) + tcp[:, None, :3, 3]
+        target = (local @ goal[:3, :3].T + goal[:3, 3])[None]
+        if self.mode == "paired":
+            energy = (ours - target).square().sum(-1).mean(-1)
+        else:
+            energy = chamfer_squared(ours, target)
+        err = (tcp[:, :3, 3] - goal[:3, 3]).detach().norm(dim=-1)
+        return TermValue(energy, {"position_error_m": err})
+
+
+@dataclass(frozen=True)
+class PlacementEnergy:
+    """Eq. 16: chamfer between the held object's placement face (posed by q_{H-1} and the in-hand
+    transform) and the target-area points. ``face_height``: object points within this height of
+    the object's lowest point form its placement surface P1."""
+
+    face_height: float = 0.01
+    max_points: int = 256
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "place"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task: PlaceTask) -> TermValue:
+        dtype, device = kin.q.dtype, kin.q.device
+
+        def face_and_target():
+            pts = torch.as_tensor(task.object_points, dtype=dtype, device=device)
+            face = pts[pts[:, 2] <= pts[:, 2].min() + self.face_height][: self.max_points]
+            target = torch.as_tensor(task.target_points, dtype=dtype, device=device)
+            step = max(1, len(target) // self.max_points)
+            return face, target[::step][None]
+
+        face, target = kin.cached("place_points", face_and_target)
+        tcp_from_object = torch.linalg.inv(torch.as_tensor(task.object_from_tcp, dtype=dtype, device=device))
+        obj = kin.final_tcp @ tcp_from_object  # (B, 4, 4)
+        posed = face @ obj[:, :3, :3].transpose(-1, -2) + obj[:, None, :3, 3]
+        centre = torch.as_tensor(task.target_box.center[:2], dtype=dtype, device=device)
+        return TermValue(chamfer_squared(posed, target), {"xy_offset_m": (obj[:, :2, 3] - centre).detach().norm(dim=-1)})
+
+
+def _flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
+    """The same parallel-jaw grasp with the fingers swapped: rotate 180° about the approach (z)."""
+    flip = torch.diag(torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=poses.dtype, device=poses.device))
+    return poses @ flip
+
+
+@dataclass(frozen=True)
+class AnalyticGraspEnergy:
+    """Grasp energy fallback: the nearest candidate grasp's position² + w·rotation² (zero on a candidate).
+
+    rotation term: ||R - R_k||_F² / 4 (= 1 - cos θ for a rotation θ apart) with each candidate also
+    taken finger-swapped (a parallel-jaw grasp is symmetric under a half turn about its approach).
+    """
+
+    rotation_weight: float = 0.05
+    weight: float = 1.0
+    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
+    name: str = "grasp"
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task: GraspTask) -> TermValue:
+        dtype, device = kin.q.dtype, kin.q.device
+        cands = kin.cached("grasp_cands", lambda: (lambda c: torch.cat([c, _flip_about_approach(c)]))(
+            torch.as_tensor(task.grasp_poses, dtype=dtype, device=device)))
+        tcp = kin.final_tcp
+        pos = (tcp[:, None, :3, 3] - cands[None, :, :3, 3]).square().sum(-1)
+        rot = (tcp[:, None, :3, :3] - cands[None, :, :3, :3]).square().sum((-1, -2)) / 4.0
+        d = pos + self.rotation_weight * rot  # (B, 2K)
+        energy, best = d.min(dim=-1)
+        return TermValue(energy, {"position_error_m": pos.detach().gather(1, best[:, None])[:, 0].sqrt()})

@@ -1,0 +1,41 @@
+"""``m2diffuser-bench plan``: median seconds of a full guided plan (8 candidates, T = 50 +
+refinement) on the bundled scene, and of the unguided sampler in the same run, with their ratio."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import replace
+
+from ..robot import RobotModel, home_configuration
+from .bundled import goal_problem
+from .defaults import DEFAULT_CHECKPOINT, default_planner_config, resolve_checkpoint
+from .motion_planner import MotionPlanner
+
+
+def run(args) -> dict:
+    robot = RobotModel()
+    config = replace(default_planner_config(), device=args.device)
+    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)
+    task, obs = goal_problem(robot)
+    q0 = home_configuration().numpy()
+    repeats = max(1, min(args.repeats, 10))
+    out = {"benchmark": "plan", "device": args.device, "candidates": config.num_candidates,
+           "refine_steps": config.guidance.refine_steps, "repeats": repeats}
+    for method in ("unguided", "guided"):
+        p = planner.with_method(method)
+        p.plan(task, obs, q0, seed=0)  # warm-up
+        times, phases, valid = [], [], []
+        for k in range(repeats):
+            t0 = time.perf_counter()
+            result = p.plan(task, obs, q0, seed=k)
+            times.append(time.perf_counter() - t0)
+            phases.append(result.timings)
+            valid.append(result.num_valid)
+        out[f"median_{method}_s"] = round(statistics.median(times), 4)
+        out[f"{method}_phases_s"] = {k: round(statistics.median(ph[k] for ph in phases), 4) for k in phases[0]}
+        out[f"{method}_mean_valid_candidates"] = round(statistics.mean(valid), 2)
+    out["guided_over_unguided"] = round(out["median_guided_s"] / out["median_unguided_s"], 3)
+    out["target_guided_s"] = 1.5
+    out["target_ratio"] = 2.5
+    return out

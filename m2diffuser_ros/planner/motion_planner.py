@@ -1,0 +1,168 @@
+"""MotionPlanner: the library's front door — plan(task, observation, q0) -> PlanResult.
+
+Scene encoding once per plan, N candidates sampled in parallel (guided, unguided, or Langevin
+without the learned prior), every candidate checked and ranked (valid first, then total cost).
+No rclpy here; one lock makes ``plan`` safe to call from any executor thread.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..diffusion.checkpoint import load_checkpoint
+from ..diffusion.model import DiffusionModel
+from ..guidance.config import GuidanceConfig
+from ..guidance.objective import evaluate_terms
+from ..guidance.sampler import GuidanceHook, LangevinConfig, langevin_sample
+from ..robot import DOF, RobotModel
+from ..scene.labels import SEGMENT_FOR_TASK_TYPE, SEGMENT_NAMES
+from .result import PlanResult, to_world_frame
+from .validity import ValidityConfig, check_candidates
+
+METHODS = ("guided", "unguided", "langevin")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """num_candidates: trajectories sampled in parallel. method: guided | unguided | langevin.
+    start: where the denoising starts ("noise": N(0, I) as in the paper; "q0": the forward-diffused
+    trajectory resting at q0, see diffusion.sampler.sample). seed: used when plan() gets none. threads: torch intra-op threads (0: leave torch's default; 1,
+    the default, avoids thread oversubscription on small shared CPUs, where it is also the fastest)."""
+
+    num_candidates: int = 8
+    method: str = "guided"
+    start: str = "q0"
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 1
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    validity: ValidityConfig = field(default_factory=ValidityConfig)
+    langevin: LangevinConfig = field(default_factory=LangevinConfig)
+
+    def __post_init__(self):
+        if self.num_candidates < 1:
+            raise ValueError(f"num_candidates must be >= 1, got {self.num_candidates}")
+        if self.start not in ("noise", "q0"):
+            raise ValueError(f"start must be 'noise' or 'q0', got {self.start!r}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
+
+
+class MotionPlanner:
+    """Plans whole-body trajectories for a GoalTask / GraspTask / PlaceTask in a SceneObservation."""
+
+    def __init__(self, model: DiffusionModel | None, robot: RobotModel | None = None, config: PlannerConfig | None = None):
+        self.config = config or PlannerConfig()
+        if model is None and self.config.method != "langevin":
+            raise ValueError(f"method {self.config.method!r} needs a diffusion model")
+        self.device = torch.device(self.config.device)
+        self.model = model.to(self.device).eval() if model is not None else None
+        self.robot = robot or RobotModel()
+        self._lock = threading.Lock()
+        if self.config.threads:
+            torch.set_num_threads(self.config.threads)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, config: PlannerConfig | None = None, robot: RobotModel | None = None) -> MotionPlanner:
+        """Load the diffusion model once (a mismatched checkpoint raises CheckpointMismatchError)."""
+        config = config or PlannerConfig()
+        return cls(load_checkpoint(path, device=config.device), robot, config)
+
+    def with_method(self, method: str) -> MotionPlanner:
+        """The same model and robot with another sampling method (for comparisons)."""
+        from dataclasses import replace
+
+        return MotionPlanner(self.model, self.robot, replace(self.config, method=method))
+
+    # ------------------------------------------------------------------ planning
+    def _check_inputs(self, task, observation, q0) -> torch.Tensor:
+        q0 = torch.as_tensor(np.asarray(q0, dtype=np.float32), device=self.device)
+        if q0.shape != (DOF,) or not torch.isfinite(q0).all():
+            raise ValueError(f"q0 must be a finite ({DOF},) configuration, got shape {tuple(q0.shape)}")
+        if q0[:3].abs().max() > 1e-6:
+            raise ValueError(f"q0 must be robot-centric (base joints 0, 0, 0), got base {q0[:3].tolist()}")
+        expected = SEGMENT_FOR_TASK_TYPE[task.type]
+        got = int(observation.model_segments[-1])
+        if got != expected:
+            raise ValueError(f"{type(task).__name__} needs {SEGMENT_NAMES[expected]} task points in the observation, "
+                             f"but its task points are {SEGMENT_NAMES.get(got, got)}")
+        return q0
+
+    def plan(self, task, observation, q0, seed: int | None = None) -> PlanResult:
+        """Sample, check and rank candidates; the best one is returned with everyone's diagnostics."""
+        with self._lock:
+            return self._plan(task, observation, q0, self.config.seed if seed is None else int(seed))
+
+    def _plan(self, task, observation, q0, seed: int) -> PlanResult:
+        cfg = self.config
+        q0 = self._check_inputs(task, observation, q0)
+        timings: dict[str, float] = {}
+        start = time.perf_counter()
+        generator = torch.Generator(device=self.device).manual_seed(seed)
+        guidance_seconds = 0.0
+        if cfg.method == "langevin":
+            timings["scene_encoding"] = 0.0
+            t0 = time.perf_counter()
+            trajs = langevin_sample(self.robot, self.model_normalizer(), observation, task, q0, cfg.num_candidates,
+                                    self.horizon, cfg.guidance, cfg.langevin, generator)
+            guidance_seconds = time.perf_counter() - t0
+            timings["denoising"] = 0.0
+        else:
+            t0 = time.perf_counter()
+            with torch.no_grad():
+                points = torch.as_tensor(observation.model_points, device=self.device).float()
+                segments = torch.as_tensor(observation.model_segments, device=self.device).long()
+                scene = self.model.encode_scene(points, segments)
+            timings["scene_encoding"] = time.perf_counter() - t0
+            hook = GuidanceHook(cfg.guidance, self.robot, observation, task) if cfg.method == "guided" else None
+            t1 = time.perf_counter()
+            trajs = self.model.sample(scene, q0, cfg.num_candidates, generator=generator, guidance=hook,
+                                      refine_steps=cfg.guidance.refine_steps if hook else 0, start=cfg.start)[0]
+            guidance_seconds = hook.seconds if hook else 0.0
+            timings["denoising"] = time.perf_counter() - t1 - guidance_seconds
+        timings["guidance"] = guidance_seconds
+        t2 = time.perf_counter()
+        reports = check_candidates(self.robot, trajs, observation, task, cfg.validity)
+        with torch.no_grad():
+            total, values = evaluate_terms(cfg.guidance.terms_for(task.type), self.robot, trajs, observation, task,
+                                           cfg.guidance.surface_points)
+        per_candidate = [{"total": float(total[b]), **{n: float(v.value[b]) for n, v in values.items()}}
+                         for b in range(len(reports))]
+        order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
+        best = order[0]
+        timings["selection"] = time.perf_counter() - t2
+        timings["total"] = time.perf_counter() - start
+        traj = trajs[best].detach().double().cpu().numpy()
+        traj[0] = q0.double().cpu().numpy()
+        pose = observation.base_pose
+        return PlanResult(
+            success=reports[best].valid,
+            trajectory=traj,
+            world_trajectory=to_world_frame(traj, (pose.x, pose.y, pose.yaw)),
+            costs=per_candidate[best],
+            candidates=reports,
+            best=best,
+            timings=timings,
+            method=cfg.method,
+            seed=seed,
+            all_trajectories=trajs.detach().double().cpu().numpy(),
+            candidate_costs=per_candidate,
+        )
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def horizon(self) -> int:
+        return self.model.horizon if self.model is not None else 50
+
+    def model_normalizer(self):
+        if self.model is not None:
+            return self.model.normalizer
+        from ..diffusion.schedule import JointNormalizer
+
+        return JointNormalizer()

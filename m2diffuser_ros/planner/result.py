@@ -1,0 +1,65 @@
+"""PlanResult: what MotionPlanner.plan returns (trajectories, costs, validity, timings)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .validity import CandidateReport
+
+
+def to_world_frame(trajectory: np.ndarray, base_pose_xyyaw: tuple[float, float, float]) -> np.ndarray:
+    """Robot-centric (H, 10) -> world frame: base joints composed with the start pose, arm unchanged."""
+    x0, y0, yaw0 = base_pose_xyyaw
+    c, s = np.cos(yaw0), np.sin(yaw0)
+    out = np.array(trajectory, dtype=np.float64, copy=True)
+    bx, by = trajectory[:, 0], trajectory[:, 1]
+    out[:, 0] = x0 + c * bx - s * by
+    out[:, 1] = y0 + s * bx + c * by
+    out[:, 2] = yaw0 + trajectory[:, 2]
+    return out
+
+
+@dataclass
+class PlanResult:
+    """The best candidate and everything known about all of them.
+
+    trajectory: (H, 10) robot-centric (base frame at the start of planning); world_trajectory:
+    (H, 10) with the base joints in the world frame. costs: per-term values of the best candidate
+    (unweighted) and "total" (weighted). candidates: one report per candidate, in sampling order;
+    ``best`` indexes it. timings: seconds per phase (scene_encoding, denoising, guidance, selection,
+    total). method: "guided", "unguided" or "langevin".
+    """
+
+    success: bool
+    trajectory: np.ndarray
+    world_trajectory: np.ndarray
+    costs: dict[str, float]
+    candidates: list[CandidateReport]
+    best: int
+    timings: dict[str, float]
+    method: str
+    seed: int
+    all_trajectories: np.ndarray = field(repr=False, default=None)
+    candidate_costs: list[dict[str, float]] = field(repr=False, default_factory=list)
+
+    @property
+    def report(self) -> CandidateReport:
+        return self.candidates[self.best]
+
+    @property
+    def num_valid(self) -> int:
+        return sum(c.valid for c in self.candidates)
+
+    @property
+    def reason(self) -> str:
+        """Why the best candidate failed (empty when it succeeded)."""
+        return "" if self.success else self.report.reason()
+
+    def summary(self) -> str:
+        """One line: outcome, time, candidates valid, final task error (or the failure reason)."""
+        err = ", ".join(f"{k}={v:.3f}" for k, v in self.report.task_error.items())
+        head = "success" if self.success else f"failed: {self.reason}"
+        return (f"{head} | {self.method} plan in {self.timings.get('total', 0.0):.2f} s, "
+                f"{self.num_valid}/{len(self.candidates)} candidates valid | {err}")

@@ -1,0 +1,136 @@
+"""Validity of candidate trajectories: scene collision at dense points, self-collision, limits, task error.
+
+Every failed check becomes a Violation naming the constraint, the first waypoint at fault and by how
+much, so a planner user (or the ROS node's response) can say precisely why a plan was refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..guidance.terms import scene_distance
+from ..robot import JOINT_NAMES, RobotModel
+from ..tasks import GoalTask, GraspTask, PlaceTask
+from .task_error import task_errors
+
+
+@dataclass(frozen=True)
+class ValidityConfig:
+    """Thresholds. collision_tolerance: penetration depth (m) tolerated at the dense surface points
+    (scan SDFs are accurate to about one voxel); surface_points: dense robot points per waypoint;
+    floor_height: the floor plane (base frame) that points off the base body must stay above.
+    Goal: 4 cm / 20° (the paper). Grasp: distance to the nearest candidate grasp. Place: overlap ratio
+    of the object's footprint with the target area and a band for the object's height above it."""
+
+    surface_points: int = 1024
+    collision_tolerance: float = 0.01
+    floor_height: float | None = 0.0
+    self_collision_tolerance: float = 0.0
+    limit_tolerance: float = 1e-6
+    step_limit_factor: float = 1.0
+    goal_position_m: float = 0.04
+    goal_orientation_deg: float = 20.0
+    grasp_position_m: float = 0.03
+    grasp_orientation_deg: float = 20.0
+    place_min_overlap: float = 0.5
+    place_height_band_m: tuple[float, float] = (-0.02, 0.05)
+
+    def __post_init__(self):
+        if self.surface_points < 1 or self.collision_tolerance < 0 or self.step_limit_factor <= 0:
+            raise ValueError(f"invalid ValidityConfig {self}")
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed check: constraint name, first waypoint at fault (-1: the task), amount, description."""
+
+    constraint: str
+    waypoint: int
+    amount: float
+    message: str
+
+
+@dataclass
+class CandidateReport:
+    """Validity of one candidate with its task errors (floats) and violations."""
+
+    index: int
+    violations: list[Violation]
+    task_error: dict[str, float]
+
+    @property
+    def valid(self) -> bool:
+        return not self.violations
+
+    def reason(self) -> str:
+        return "valid" if self.valid else "; ".join(v.message for v in self.violations)
+
+
+def _first(mask: np.ndarray) -> int:
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if len(idx) else -1
+
+
+def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, config: ValidityConfig) -> list[CandidateReport]:
+    """Check trajectories q (B, H, 10) in joint units; one report per candidate."""
+    with torch.no_grad():
+        poses = robot.link_poses(q)
+        pts = robot.surface_points(q, config.surface_points, poses=poses)
+        depth = scene_distance(observation.sdf, pts, robot, config.floor_height).min(-1).values.cpu().numpy()  # (B, H)
+        self_d = robot.self_collision_distance(q, poses=poses).cpu().numpy()
+        tcp = robot.tcp_pose(q[:, -1]).double().cpu().numpy()
+        lim = robot.joint_limits(torch.float64).numpy()
+        steps = robot.step_limits(torch.float64).numpy() * config.step_limit_factor
+    qn = q.detach().double().cpu().numpy()
+    contact_last = isinstance(task, GraspTask)
+    errors = task_errors(tcp, task)
+    reports = []
+    for b in range(q.shape[0]):
+        v: list[Violation] = []
+        d = depth[b, :-1] if contact_last else depth[b]
+        bad = d < -config.collision_tolerance
+        if bad.any():
+            h = _first(bad)
+            v.append(Violation("collision", h, float(-d.min()), f"scene collision {-d.min() * 100:.1f} cm deep (first at waypoint {h})"))
+        bad = self_d[b] < -config.self_collision_tolerance
+        if bad.any():
+            h = _first(bad)
+            v.append(Violation("self_collision", h, float(-self_d[b].min()), f"self-collision {-self_d[b].min() * 100:.1f} cm (waypoint {h})"))
+        over = np.maximum(lim[:, 0] - qn[b], qn[b] - lim[:, 1])  # (H, 10)
+        if (over > config.limit_tolerance).any():
+            h, j = np.unravel_index(np.argmax(over), over.shape)
+            v.append(Violation("joint_limits", int(h), float(over.max()), f"{JOINT_NAMES[j]} beyond its limit by {over.max():.3f} at waypoint {h}"))
+        step_over = np.abs(np.diff(qn[b], axis=0)) - steps
+        if (step_over > 1e-9).any():
+            h, j = np.unravel_index(np.argmax(step_over), step_over.shape)
+            v.append(Violation("step_limits", int(h) + 1, float(step_over.max()), f"{JOINT_NAMES[j]} step exceeds its limit by {step_over.max():.3f} at waypoint {h + 1}"))
+        err = {k: float(val[b]) for k, val in errors.items() if k != "candidate"}
+        v.extend(_task_violations(err, task, config))
+        reports.append(CandidateReport(b, v, err))
+    return reports
+
+
+def _task_violations(err: dict[str, float], task, cfg: ValidityConfig) -> list[Violation]:
+    out = []
+    if isinstance(task, GoalTask | GraspTask):
+        pos_lim, ang_lim = ((cfg.goal_position_m, cfg.goal_orientation_deg) if isinstance(task, GoalTask)
+                            else (cfg.grasp_position_m, cfg.grasp_orientation_deg))
+        label = "goal" if isinstance(task, GoalTask) else "grasp"
+        if err["position_error_m"] > pos_lim:
+            out.append(Violation(f"{label}_position", -1, err["position_error_m"],
+                                 f"{label} position error {err['position_error_m'] * 100:.1f} cm > {pos_lim * 100:.0f} cm"))
+        if err["orientation_error_deg"] > ang_lim:
+            out.append(Violation(f"{label}_orientation", -1, err["orientation_error_deg"],
+                                 f"{label} orientation error {err['orientation_error_deg']:.1f}° > {ang_lim:.0f}°"))
+    elif isinstance(task, PlaceTask):
+        if err["overlap_ratio"] < cfg.place_min_overlap:
+            out.append(Violation("place_overlap", -1, err["overlap_ratio"],
+                                 f"placement overlap {err['overlap_ratio']:.2f} < {cfg.place_min_overlap:.2f}"))
+        lo, hi = cfg.place_height_band_m
+        h = err["height_above_target_m"]
+        if not lo <= h <= hi:
+            out.append(Violation("place_height", -1, h, f"object base {h * 100:.1f} cm from the target surface (allowed {lo * 100:.0f}..{hi * 100:.0f} cm)"))
+    return out

@@ -1,0 +1,124 @@
+"""PlanResult + timing -> trajectory_msgs/JointTrajectory for the whole body, the arm and the base.
+
+Rules of ros2_control's joint_trajectory_controller that every message here keeps (and that
+``check_joint_trajectory`` verifies): joint names non-empty, unique and the controller's; positions
+and velocities sized like the names at every point; finite values; time_from_start 0 at the first
+point (the current configuration) and strictly increasing after it; zero velocity (and
+acceleration) at the last point; header.stamp zero, meaning "start on receipt".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..planner.timing import TimedTrajectory
+from ..robot import ARM_JOINTS, BASE_JOINTS, JOINT_NAMES
+
+NS_PER_S = 1_000_000_000
+
+
+def duration_parts(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a non-negative duration, 0 <= nanosec < 1e9."""
+    ns = int(round(float(seconds) * NS_PER_S))
+    if ns < 0:
+        raise ValueError(f"durations must be >= 0, got {seconds}")
+    return divmod(ns, NS_PER_S)
+
+
+def joint_trajectory(timed: TimedTrajectory, joint_names=JOINT_NAMES, columns=None, frame_id: str = ""):
+    """A JointTrajectory of the chosen columns (default: all, in JOINT_NAMES order)."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    names = list(joint_names)
+    cols = [JOINT_NAMES.index(n) for n in names] if columns is None else list(columns)
+    if len(cols) != len(names):
+        raise ValueError(f"{len(names)} joint names but {len(cols)} columns")
+    msg = JointTrajectory()
+    msg.header.frame_id = frame_id  # stamp stays zero: the controller starts the trajectory on receipt
+    msg.joint_names = names
+    for h in range(len(timed.times)):
+        sec, nanosec = duration_parts(timed.times[h])
+        msg.points.append(JointTrajectoryPoint(
+            positions=[float(v) for v in timed.positions[h, cols]],
+            velocities=[float(v) for v in timed.velocities[h, cols]],
+            accelerations=[float(v) for v in timed.accelerations[h, cols]],
+            time_from_start=Duration(sec=int(sec), nanosec=int(nanosec))))
+    if msg.points:  # the controller checks "at rest at the end" exactly
+        msg.points[-1].velocities = [0.0] * len(names)
+        msg.points[-1].accelerations = [0.0] * len(names)
+    return msg
+
+
+@dataclass
+class TrajectoryMessages:
+    """The whole-body trajectory and its arm and base parts (base joints in the world frame)."""
+
+    whole: object
+    arm: object
+    base: object
+
+
+def trajectory_messages(timed_world: TimedTrajectory, world_frame: str) -> TrajectoryMessages:
+    """Whole body (10 joints), arm (joint_1..7) and base (base_x, base_y, base_theta, world frame)."""
+    return TrajectoryMessages(whole=joint_trajectory(timed_world, JOINT_NAMES, frame_id=world_frame),
+                              arm=joint_trajectory(timed_world, ARM_JOINTS),
+                              base=joint_trajectory(timed_world, BASE_JOINTS, frame_id=world_frame))
+
+
+def time_seconds(duration) -> float:
+    return int(duration.sec) + int(duration.nanosec) / NS_PER_S
+
+
+def trajectory_arrays(msg) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+    """(names, times (P,), positions (P, J), velocities (P, J)) of a JointTrajectory (velocities NaN if absent)."""
+    names = list(msg.joint_names)
+    times = np.array([time_seconds(p.time_from_start) for p in msg.points])
+    pos = np.array([list(p.positions) for p in msg.points], dtype=np.float64).reshape(len(msg.points), -1)
+    vel = np.array([list(p.velocities) if len(p.velocities) else [np.nan] * len(names) for p in msg.points],
+                   dtype=np.float64).reshape(len(msg.points), -1)
+    return names, times, pos, vel
+
+
+def check_joint_trajectory(msg, expected_joints=None, require_velocities: bool = True) -> list[str]:
+    """Every way ``msg`` breaks joint_trajectory_controller's rules; [] if it keeps them all."""
+    problems = []
+    names = list(msg.joint_names)
+    if not names:
+        problems.append("joint_names is empty")
+    if len(set(names)) != len(names):
+        problems.append(f"joint_names has duplicates: {names}")
+    if expected_joints is not None and sorted(names) != sorted(expected_joints):
+        problems.append(f"joint_names {names} are not the controller's joints {list(expected_joints)}")
+    if int(msg.header.stamp.sec) or int(msg.header.stamp.nanosec):
+        problems.append("header.stamp is not zero (the trajectory would not start on receipt)")
+    if not msg.points:
+        problems.append("no points")
+        return problems
+    previous = None
+    for i, p in enumerate(msg.points):
+        if len(p.positions) != len(names):
+            problems.append(f"point {i}: {len(p.positions)} positions for {len(names)} joints")
+        if (require_velocities or len(p.velocities)) and len(p.velocities) != len(names):
+            problems.append(f"point {i}: {len(p.velocities)} velocities for {len(names)} joints")
+        if len(p.accelerations) and len(p.accelerations) != len(names):
+            problems.append(f"point {i}: {len(p.accelerations)} accelerations for {len(names)} joints")
+        values = list(p.positions) + list(p.velocities) + list(p.accelerations)
+        if not np.isfinite(values).all():
+            problems.append(f"point {i}: NaN or Inf values")
+        if not 0 <= int(p.time_from_start.nanosec) < NS_PER_S or int(p.time_from_start.sec) < 0:
+            problems.append(f"point {i}: time_from_start not normalised ({p.time_from_start.sec} s, "
+                            f"{p.time_from_start.nanosec} ns)")
+        t = time_seconds(p.time_from_start)
+        if i == 0 and t != 0.0:
+            problems.append(f"point 0 is at {t:.3f} s, not at 0 (the current configuration)")
+        if previous is not None and not t > previous:
+            problems.append(f"time_from_start not strictly increasing between points {i - 1} and {i} "
+                            f"({previous:.6f} s, {t:.6f} s)")
+        previous = t
+    last = msg.points[-1]
+    if any(v != 0.0 for v in last.velocities) or any(a != 0.0 for a in last.accelerations):
+        problems.append("the last point is not at rest (non-zero velocity or acceleration)")
+    return problems

@@ -1,0 +1,144 @@
+"""Datasets for training: building them from the config, per-sample grouping, sharded resumable order, hashing.
+
+Sample contract (the data package's loader): a dict with ``points`` (4608, 3) float32 robot-centric
+(4096 scene then 512 task points), ``segments`` (4608,) int64, ``trajectory`` (50, 10) float32
+robot-centric (base joints of q0 = 0) and ``task`` int64 (0 goal, 1 grasp, 2 place).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, Subset
+
+from m2diffuser_ros.diffusion.config import ModelConfig
+from m2diffuser_ros.diffusion.encoder import compute_grouping
+
+from .config import DataConfig
+
+REQUIRED_KEYS = ("points", "segments", "trajectory", "task")
+
+
+def import_object(spec: str) -> Any:
+    """'package.module:attribute' -> the attribute."""
+    module, _, name = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"cannot import {spec!r}: {exc}") from exc
+
+
+def build_datasets(cfg: DataConfig, seed: int) -> tuple[Dataset, Dataset]:
+    """(train, val) datasets from the config (val held out from train when ``cfg.val`` is empty)."""
+    factory = import_object(cfg.factory)
+    train = factory(**cfg.train)
+    if cfg.val:
+        return train, factory(**cfg.val)
+    n = len(train)
+    n_val = max(1, round(cfg.val_fraction * n)) if cfg.val_fraction > 0 else 0
+    if n_val == 0 or n_val >= n:
+        raise ValueError(f"cannot hold out {cfg.val_fraction:.0%} of {n} samples for validation; give data.val")
+    perm = torch.randperm(n, generator=torch.Generator().manual_seed(seed)).tolist()
+    return Subset(train, sorted(perm[n_val:])), Subset(train, sorted(perm[:n_val]))
+
+
+def check_sample(sample: dict[str, Any], cfg: ModelConfig) -> None:
+    missing = [k for k in REQUIRED_KEYS if k not in sample]
+    if missing:
+        raise ValueError(f"dataset sample lacks keys {missing}; it has {sorted(sample)}")
+    want = {"points": (cfg.num_points, 3), "segments": (cfg.num_points,), "trajectory": (cfg.horizon, cfg.dof)}
+    for key, shape in want.items():
+        if tuple(sample[key].shape) != shape:
+            raise ValueError(f"dataset sample {key!r} has shape {tuple(sample[key].shape)}, expected {shape}")
+
+
+class GroupedDataset(Dataset):
+    """Adds the FPS/kNN grouping of ``compute_grouping`` to every sample (cached per index as int16)."""
+
+    def __init__(self, base: Dataset, config: ModelConfig, cache: bool = True):
+        self.base, self.config, self.cache = base, config, cache
+        self._cache: dict[int, dict[str, torch.Tensor]] = {}
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        sample = dict(self.base[index])
+        check_sample(sample, self.config)
+        grouping = self._cache.get(index)
+        if grouping is None:
+            grouping = {k: v.to(torch.int16) for k, v in compute_grouping(torch.as_tensor(sample["points"]), self.config).items()}
+            if self.cache:
+                self._cache[index] = grouping
+        sample.update({k: v.long() for k, v in grouping.items()})
+        return sample
+
+
+class ShardedBatchSampler:
+    """Endless, seeded batches of indices: epoch e shuffles with seed (seed, e); each global batch of
+    batch_size × world indices is split between the ranks. ``start_step`` resumes mid-epoch exactly."""
+
+    def __init__(self, size: int, batch_size: int, rank: int = 0, world: int = 1, seed: int = 0, start_step: int = 0):
+        if size < batch_size * world:
+            raise ValueError(f"dataset of {size} samples is smaller than one global batch ({batch_size} x {world} ranks)")
+        self.size, self.batch_size, self.rank, self.world, self.seed = size, batch_size, rank, world, seed
+        self.steps_per_epoch = size // (batch_size * world)
+        self.start_step = start_step
+
+    def __iter__(self) -> Iterator[list[int]]:
+        step = self.start_step
+        while True:
+            epoch, offset = divmod(step, self.steps_per_epoch)
+            perm = torch.randperm(self.size, generator=torch.Generator().manual_seed(self.seed * 1_000_003 + epoch)).tolist()
+            g = self.batch_size * self.world
+            for b in range(offset, self.steps_per_epoch):
+                start = b * g + self.rank * self.batch_size
+                yield perm[start:start + self.batch_size]
+                step += 1
+
+
+def _hash_files(paths: list[Path]) -> str:
+    h = hashlib.sha256()
+    for root in paths:
+        files = sorted(p for p in (root.rglob("*") if root.is_dir() else [root]) if p.is_file())
+        for f in files:
+            h.update(str(f.relative_to(root.parent)).encode())
+            with f.open("rb") as fh:
+                for chunk in iter(lambda: fh.read(1 << 20), b""):
+                    h.update(chunk)
+    return h.hexdigest()
+
+
+def dataset_hash(dataset: Dataset, cfg: DataConfig) -> str:
+    """sha256 identifying the training data: the dataset's ``fingerprint``, else its ``records`` arrays (the data
+    package's loader), else the files named in the factory kwargs, else the samples' tensors."""
+    while isinstance(dataset, Subset | GroupedDataset):  # hash the whole source (train + held-out validation)
+        dataset = dataset.dataset if isinstance(dataset, Subset) else dataset.base
+    for attr in ("fingerprint", "content_hash"):
+        value = getattr(dataset, attr, None)
+        if value is not None:
+            return "sha256:" + str(value() if callable(value) else value)
+    records = getattr(dataset, "records", None)
+    if isinstance(records, dict) and records:
+        # the data package's loader: hash the record arrays, not the .npz files (their stats hold timings)
+        h = hashlib.sha256()
+        for key in sorted(records):
+            arr = np.ascontiguousarray(records[key])
+            h.update(f"{key}:{arr.dtype}:{arr.shape}".encode())
+            h.update(arr.tobytes() if arr.dtype.kind != "U" else "\x00".join(arr.ravel().tolist()).encode())
+        return "sha256:" + h.hexdigest()
+    paths = [Path(v) for v in cfg.train.values() if isinstance(v, str | Path) and Path(v).exists()]
+    if paths:
+        return "sha256:" + _hash_files(paths)
+    h = hashlib.sha256()
+    for i in range(len(dataset)):
+        sample = dataset[i]
+        for key in REQUIRED_KEYS:
+            h.update(torch.as_tensor(sample[key]).contiguous().numpy().tobytes())
+    return "sha256:" + h.hexdigest()

@@ -1,0 +1,80 @@
+"""Expert planner and validation: a small batch solves, and validation rejects broken trajectories."""
+
+import numpy as np
+import pytest
+import torch
+
+from m2diffuser_ros.data.config import DataConfig
+from m2diffuser_ros.data.expert import Expert, chomp_hinge
+from m2diffuser_ros.data.layouts import Part, _box_part, generate_layout
+from m2diffuser_ros.data.problems import ProblemSampler
+from m2diffuser_ros.data.validate import validate_trajectory
+from m2diffuser_ros.data.voxels import GridFrame, LayoutGeometry, rasterize
+
+
+def test_chomp_hinge_pieces():
+    d = torch.tensor([-0.02, 0.0, 0.02, 0.05, 0.2])
+    c = chomp_hinge(d, 0.04)
+    assert torch.allclose(c, torch.tensor([0.04, 0.02, 0.005, 0.0, 0.0]), atol=1e-7)
+
+
+def test_box_rasterization_is_exact_and_count_grid_removes_one_object():
+    frame = GridFrame.covering([0, 0, 0], [1, 1, 1], 0.02)
+    table = _box_part("t", "furniture", [0.5, 0.5, 0.2], [0.4, 0.2, 0.1])
+    count, owned = rasterize(frame, [table])
+    assert count.sum() == 21 * 11 * 5  # voxel centres in the closed box (x 0.30..0.70, y 0.40..0.60, z 0.16..0.24)
+    box_obj = Part("o", "object", _box_part("o", "object", [0.5, 0.5, 0.3], [0.1, 0.1, 0.1]).mesh, None)
+    count, owned = rasterize(frame, [table, box_obj])
+    assert "o" in owned and len(owned["o"]) > 0
+    assert count.max() >= 1 and ((count > 0).sum() > 1000)
+
+
+@pytest.fixture(scope="module")
+def solved(robot):
+    cfg = DataConfig()
+    geo = LayoutGeometry.build(generate_layout(3))
+    sampler = ProblemSampler(robot, geo, cfg.tasks)
+    problems = [p for p in (sampler.grasp(k) for k in range(8)) if not isinstance(p, str)][:4]
+    torch.set_num_threads(1)
+    return problems, Expert(robot, cfg.expert, seed=0).solve(problems), cfg
+
+
+@pytest.mark.slow
+def test_expert_solves_grasps_in_a_batch(solved):
+    problems, results, _ = solved
+    assert len(results) == len(problems) == 4
+    ok = [r for r in results if r.ok]
+    assert ok, [r.reason for r in results]
+    for r in ok:
+        assert r.trajectory.shape == (50, 10)
+        assert np.allclose(r.trajectory[0, :3], 0.0)
+        assert r.validation.min_clearance >= 0.01 and r.validation.goal_position_error <= 0.01
+
+
+@pytest.mark.slow
+def test_validation_rejects_broken_trajectories(robot, solved):
+    problems, results, cfg = solved
+    i = next(i for i, r in enumerate(results) if r.ok)
+    p, r = problems[i], results[i]
+    goal = p.goals[r.goal_index]
+
+    def check(traj, q0=p.q0):
+        return validate_trajectory(robot, traj, q0, goal, p.world_from_base, p.obstacles.query, p.target[0], None,
+                                   cfg.expert)
+
+    assert check(r.trajectory).ok
+    bad = r.trajectory.copy()
+    bad[-1, 3] += 0.2  # misses the goal
+    assert check(bad).reason in ("goal_error", "collision", "target_collision", "step_limits")
+    jump = r.trajectory.copy()
+    jump[20:, 9] += 0.5  # one step beyond joint_7's step limit
+    assert check(jump).reason == "step_limits"
+    lim = r.trajectory.copy()
+    lim[25, 4] = 2.5  # joint_2 beyond 2.24
+    assert check(lim).reason == "joint_limits"
+    assert check(r.trajectory, q0=p.q0 + 0.1).reason == "start_mismatch"
+    # drive the base into the goal's support: collision
+    crash = r.trajectory.copy()
+    crash[-10:, :2] = r.trajectory[-1, :2] + 0.6 * (p.goals[r.goal_index][:2, 3] - r.trajectory[-1, :2])
+    v = check(crash)
+    assert not v.ok

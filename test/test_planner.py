@@ -1,0 +1,124 @@
+"""MotionPlanner mechanics with a small untrained network (quality is measured elsewhere):
+q0 kept exactly, seeds reproduce plans, failures come back as reasons, bad input raises."""
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from m2diffuser_ros.diffusion.config import DiffusionModelConfig, ModelConfig
+from m2diffuser_ros.diffusion.model import DiffusionModel
+from m2diffuser_ros.planner import MotionPlanner, PlannerConfig
+from m2diffuser_ros.robot import home_configuration
+from m2diffuser_ros.scene.labels import SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_SCENE
+from m2diffuser_ros.scene.sdf import SceneSDF
+from m2diffuser_ros.tasks import GoalTask
+
+VOXEL = 0.05
+ORIGIN = np.array([-3.0, -3.0, -0.1])
+SHAPE = (121, 121, 44)
+
+
+def tiny_model() -> DiffusionModel:
+    torch.manual_seed(0)
+    cfg = ModelConfig(sa_centers=((64, 16), (16, 8)), sa_neighbours=(8, 4), sa_mlps=((16,), (32,)),
+                      d_model=32, num_layers=1, num_heads=2, time_dim=32)
+    return DiffusionModel(DiffusionModelConfig(model=cfg)).eval()
+
+
+def box_occupancy(lower, upper):
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in SHAPE], indexing="ij"), -1)
+    centres = ORIGIN + idx * VOXEL
+    return ((centres >= lower) & (centres <= upper)).all(-1)
+
+
+def observation(occupancy, robot, goal_pose):
+    rng = np.random.default_rng(0)
+    scene_pts = rng.uniform([-3, -3, 0], [3, 3, 2], size=(4096, 3)).astype(np.float32)
+    goal_pts = robot.gripper_points_at_pose(torch.as_tensor(goal_pose), 512).numpy().astype(np.float32)
+    return SimpleNamespace(
+        model_points=np.concatenate([scene_pts, goal_pts]),
+        model_segments=np.concatenate([np.full(4096, SEGMENT_SCENE), np.full(512, SEGMENT_GOAL)]).astype(np.int64),
+        sdf=SceneSDF.from_occupancy(occupancy, ORIGIN, VOXEL),
+        base_pose=SimpleNamespace(x=1.0, y=2.0, yaw=0.5),
+    )
+
+
+@pytest.fixture(scope="module")
+def planner():
+    cfg = PlannerConfig(num_candidates=4)
+    cfg = replace(cfg, guidance=replace(cfg.guidance, refine_steps=1, inner_steps=1),
+                  validity=replace(cfg.validity, surface_points=256), langevin=replace(cfg.langevin, steps=5))
+    return MotionPlanner(tiny_model(), config=cfg)
+
+
+@pytest.fixture(scope="module")
+def goal(planner):
+    q = home_configuration(torch.float64)
+    q[:3] = torch.tensor([0.8, 0.3, 0.2], dtype=torch.float64)
+    return GoalTask(planner.robot.tcp_pose(q).numpy())
+
+
+@pytest.fixture(scope="module")
+def free_observation(planner, goal):
+    floor = box_occupancy([-10, -10, -10], [10, 10, -0.05])
+    return observation(floor, planner.robot, goal.goal_pose)
+
+
+def test_plan_keeps_q0_and_reports_everything(planner, goal, free_observation):
+    q0 = home_configuration().numpy()
+    result = planner.plan(goal, free_observation, q0, seed=3)
+    assert result.trajectory.shape == (50, 10)
+    np.testing.assert_array_equal(result.trajectory[0], q0.astype(np.float64))
+    assert (result.all_trajectories[:, 0] == q0.astype(np.float64)).all(), "every candidate starts at q0"
+    assert len(result.candidates) == 4 and 0 <= result.best < 4
+    assert set(result.timings) >= {"scene_encoding", "denoising", "guidance", "selection", "total"}
+    assert result.timings["guidance"] > 0
+    assert {"total", "goal", "collision", "smoothness", "joint_limits"} <= set(result.costs)
+    # world frame: the start is the base pose from motion capture
+    np.testing.assert_allclose(result.world_trajectory[0, :3], [1.0, 2.0, 0.5])
+    np.testing.assert_allclose(result.world_trajectory[:, 3:], result.trajectory[:, 3:])
+    assert isinstance(result.summary(), str) and "candidates valid" in result.summary()
+
+
+def test_same_seed_same_plan_other_seed_other_plan(planner, goal, free_observation):
+    q0 = home_configuration().numpy()
+    a = planner.plan(goal, free_observation, q0, seed=7)
+    b = planner.plan(goal, free_observation, q0, seed=7)
+    c = planner.plan(goal, free_observation, q0, seed=8)
+    np.testing.assert_array_equal(a.all_trajectories, b.all_trajectories)
+    assert not np.allclose(a.all_trajectories, c.all_trajectories)
+
+
+def test_blocked_scene_gives_failed_result_with_reason(planner, goal):
+    # the robot stands inside a solid block: no free path exists
+    blocked = observation(box_occupancy([-1.5, -1.5, -1.0], [1.5, 1.5, 2.5]), planner.robot, goal.goal_pose)
+    result = planner.plan(goal, blocked, home_configuration().numpy(), seed=0)
+    assert not result.success
+    assert "scene collision" in result.reason
+    assert result.report.violations[0].constraint == "collision"
+    assert result.num_valid == 0
+
+
+@pytest.mark.parametrize("method", ["unguided", "langevin"])
+def test_other_methods_behind_the_same_api(planner, goal, free_observation, method):
+    other = planner.with_method(method)
+    result = other.plan(goal, free_observation, home_configuration().numpy(), seed=1)
+    assert result.method == method and result.trajectory.shape == (50, 10)
+    np.testing.assert_array_equal(result.trajectory[0], home_configuration().numpy().astype(np.float64))
+
+
+def test_bad_inputs_raise(planner, goal, free_observation):
+    q0 = home_configuration().numpy()
+    with pytest.raises(ValueError, match="robot-centric"):
+        planner.plan(goal, free_observation, q0 + np.array([0.5] + [0] * 9, dtype=np.float32))
+    with pytest.raises(ValueError, match="q0 must be"):
+        planner.plan(goal, free_observation, q0[:9])
+    wrong = SimpleNamespace(**{**vars(free_observation), "model_segments": np.concatenate(
+        [np.full(4096, SEGMENT_SCENE), np.full(512, SEGMENT_OBJECT)])})
+    with pytest.raises(ValueError, match="needs goal task points"):
+        planner.plan(goal, wrong, q0)
+    with pytest.raises(ValueError, match="needs a diffusion model"):
+        MotionPlanner(None, config=PlannerConfig(method="guided"))

@@ -1,0 +1,31 @@
+"""The shipped config files load, validate, and agree with the code's presets."""
+
+import pytest
+
+from m2diffuser_ros.config import config_dir, load_config
+from m2diffuser_ros.diffusion.config import DiffusionConfig, ModelConfig, NormalizationConfig, cpu_preset, gpu_preset
+from m2diffuser_ros.train.config import TrainConfig, load_run_config
+
+
+def test_model_yaml_files_match_presets():
+    assert load_config(ModelConfig, config_dir() / "model_default.yaml", section="model") == cpu_preset()
+    assert load_config(ModelConfig, config_dir() / "model_gpu.yaml", section="model") == gpu_preset()
+
+
+@pytest.mark.parametrize("name", ["train_default.yaml", "train_gpu.yaml", "train_cpu_shard.yaml"])
+def test_train_yaml_files_load(name):
+    cfg = load_run_config(config_dir() / name)
+    assert cfg.diffusion == DiffusionConfig()
+    limits = NormalizationConfig()  # kinematics.md; the yaml narrows base x/y to the +-3.5 m of the data
+    assert cfg.normalization.lower[:2] == (-3.5, -3.5) and cfg.normalization.upper[:2] == (3.5, 3.5)
+    assert cfg.normalization.lower[2:] == limits.lower[2:] and cfg.normalization.upper[2:] == limits.upper[2:]
+    assert cfg.train.lr == (3e-4 if "shard" in name else 1e-4) and cfg.tasks == ("goal", "grasp", "place")
+
+
+def test_typos_are_refused(tmp_path):
+    bad = tmp_path / "t.yaml"
+    bad.write_text("train: {learning_rate: 0.1}\n")
+    with pytest.raises(ValueError, match="learning_rate"):
+        load_run_config(bad)
+    with pytest.raises(ValueError, match="batch_size"):
+        TrainConfig(batch_size=0)
