@@ -26,6 +26,15 @@ class TermValue:
     diagnostics: dict[str, torch.Tensor] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class WeightedTerm:
+    """What every term carries for the guided sampler: its weight λ and its schedule — it acts at
+    denoising indices i < active_below (i = T-1 … 0) and in the refinement iterations."""
+
+    weight: float = 1.0
+    active_below: int = 1_000_000
+
+
 def chomp_hinge(distance: torch.Tensor, margin: float) -> torch.Tensor:
     """CHOMP collision potential Φ of Eq. 11 for signed distances (any shape).
 
@@ -54,7 +63,7 @@ def chamfer_squared(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 
 
 @dataclass(frozen=True)
-class CollisionCost:
+class CollisionCost(WeightedTerm):
     """Eq. 10-11 on the scene SDF at the robot surface points, summed over points and waypoints.
 
     margin: ε_c (m). skip_last_for: task types whose last waypoint is allowed contact (grasping).
@@ -65,8 +74,6 @@ class CollisionCost:
     margin: float = 0.03
     skip_last_for: tuple[int, ...] = (int(TaskType.GRASP),)
     floor_height: float | None = 0.0
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "collision"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
@@ -79,13 +86,11 @@ class CollisionCost:
 
 
 @dataclass(frozen=True)
-class SmoothnessCost:
+class SmoothnessCost(WeightedTerm):
     """Eq. 12: squared second differences along the horizon, base and arm DoFs weighted separately."""
 
     base_weight: float = 1.0
     arm_weight: float = 1.0
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "smoothness"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
@@ -96,12 +101,10 @@ class SmoothnessCost:
 
 
 @dataclass(frozen=True)
-class JointLimitCost:
+class JointLimitCost(WeightedTerm):
     """Eq. 13-14: squared violation of the limits shrunk by the margin ε_l, summed over waypoints."""
 
     margin: float = 0.02
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "joint_limits"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
@@ -112,12 +115,10 @@ class JointLimitCost:
 
 
 @dataclass(frozen=True)
-class StepLimitCost:
+class StepLimitCost(WeightedTerm):
     """Squared excess of |q[h+1] - q[h]| over the per-waypoint step limits (velocity limits)."""
 
     scale: float = 1.0
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "step_limits"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
@@ -127,12 +128,10 @@ class StepLimitCost:
 
 
 @dataclass(frozen=True)
-class SelfCollisionCost:
+class SelfCollisionCost(WeightedTerm):
     """Squared hinge on sphere-pair distances below ``margin`` (non-adjacent links), summed."""
 
     margin: float = 0.01
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "self_collision"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
@@ -142,7 +141,7 @@ class SelfCollisionCost:
 
 
 @dataclass(frozen=True)
-class GoalEnergy:
+class GoalEnergy(WeightedTerm):
     """Eq. 17 between the gripper points at q_{H-1} and the gripper rendered at the goal pose.
 
     mode "chamfer" is the paper's symmetric chamfer. "paired" (the default) uses that both clouds
@@ -153,8 +152,6 @@ class GoalEnergy:
 
     points: int = 128
     mode: str = "paired"
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "goal"
 
     def __post_init__(self):
@@ -177,15 +174,13 @@ class GoalEnergy:
 
 
 @dataclass(frozen=True)
-class PlacementEnergy:
+class PlacementEnergy(WeightedTerm):
     """Eq. 16: chamfer between the held object's placement face (posed by q_{H-1} and the in-hand
     transform) and the target-area points. ``face_height``: object points within this height of
     the object's lowest point form its placement surface P1."""
 
     face_height: float = 0.01
     max_points: int = 256
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "place"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task: PlaceTask) -> TermValue:
@@ -213,7 +208,7 @@ def _flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
 
 
 @dataclass(frozen=True)
-class AnalyticGraspEnergy:
+class AnalyticGraspEnergy(WeightedTerm):
     """Grasp energy fallback: the nearest candidate grasp's position² + w·rotation² (zero on a candidate).
 
     rotation term: ||R - R_k||_F² / 4 (= 1 - cos θ for a rotation θ apart) with each candidate also
@@ -221,8 +216,6 @@ class AnalyticGraspEnergy:
     """
 
     rotation_weight: float = 0.05
-    weight: float = 1.0
-    active_below: int = 1_000_000  # acts at denoising indices i < active_below (i = T-1 … 0) and in refinement
     name: str = "grasp"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task: GraspTask) -> TermValue:
