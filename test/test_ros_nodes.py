@@ -292,6 +292,7 @@ def test_every_refusal_names_its_reason_and_the_node_keeps_answering(graph, stri
     count = node.goal.count
     strict["pubs"]["goal"].publish(goal)
     wait_for(lambda: node.goal.count > count, 10.0, "the goal")
+    send_pose(graph, strict)  # fresh again: under load the pose above can outlive the 0.5 s age limit
     assert "frames disagree: goal pose frame 'map'" in ask(graph, "plan_goal")
 
     # an untrained network never meets the shipped thresholds: the reason names the constraint
