@@ -1,7 +1,11 @@
-"""``m2diffuser-demo``: the main job on the bundled default, step by step.
+"""``m2diffuser-demo``: the main job on the bundled default.
 
-Each layer contributes one step ``demo_step(ctx: dict) -> None`` that prints what it did and may
-leave results in ``ctx`` for the next step; STEPS lists them in order.
+Default (no ROS graph): the offline replay of the bundled bags, one per task type (goal reaching,
+grasping, placement), through the shipped model as planner_node would plan them, with the plans
+bag, the metrics table and plots in runs/demo_replay/. ``--ros``: the whole ROS loop instead
+(scan_publisher + vicon_standin + planner_node over DDS, a plan_grasp call). ``--tour``: every
+layer's own step in order (robot, scene, data, diffusion, planner, eval, bag replay, ROS loop).
+Each step is ``demo_step(ctx: dict) -> None``: it prints what it did and may leave results in ``ctx``.
 """
 
 from __future__ import annotations
@@ -10,6 +14,8 @@ import argparse
 import importlib
 import time
 
+REPLAY = "m2diffuser_ros.bag.demo"  # the default main job: offline replay of the bundled bags
+ROS_LOOP = "m2diffuser_ros.ros.demo"  # the whole ROS loop
 STEPS = [
     "m2diffuser_ros.robot.demo",
     "m2diffuser_ros.scene.demo",
@@ -17,16 +23,22 @@ STEPS = [
     "m2diffuser_ros.diffusion.demo",  # samples with the shipped model (models/m2diffuser_cpu)
     "m2diffuser_ros.planner.demo",  # guided plans with validity reports
     "m2diffuser_ros.eval.demo",  # a small benchmark table on one test task
-    "m2diffuser_ros.ros.demo",  # keep last: the whole ROS loop
+    REPLAY,
+    ROS_LOOP,  # keep last: the whole ROS loop
 ]
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="m2diffuser-demo", description=__doc__)
+    parser = argparse.ArgumentParser(prog="m2diffuser-demo", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed for every random choice")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--ros", action="store_true", help="run the ROS loop over DDS instead of the offline replay")
+    mode.add_argument("--tour", action="store_true", help="run every layer's demo step, the replay and the ROS loop")
     args = parser.parse_args(argv)
+    steps = STEPS if args.tour else [ROS_LOOP] if args.ros else [REPLAY]
     ctx: dict = {"seed": args.seed}
-    for name in STEPS:
+    for name in steps:
         start = time.perf_counter()
         importlib.import_module(name).demo_step(ctx)
         print(f"[{name.split('.')[-2]}] done in {time.perf_counter() - start:.2f} s\n", flush=True)

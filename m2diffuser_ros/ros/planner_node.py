@@ -6,6 +6,8 @@ on ~/goal_pose). Services (std_srvs/Trigger): ~/plan_grasp, ~/plan_place, ~/plan
 Outputs on success: ~/trajectory (whole body, transient local), the arm and base parts for
 joint_trajectory_controller, and ~/markers. Plans run in their own callback group on a
 MultiThreadedExecutor, so inputs keep arriving during a plan; a second request is answered "busy".
+Each request's steps are request_core's (shared with the offline bag replay); this node adds the
+inputs judged by header stamps, the rclpy messages and publishing.
 """
 
 from __future__ import annotations
@@ -15,8 +17,6 @@ import time
 import traceback
 from dataclasses import dataclass
 
-import numpy as np
-import torch
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -26,31 +26,22 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from ..planner.timing import TimingError, retime
-from ..robot import ARM_JOINTS, JOINT_NAMES, RobotModel, home_configuration
-from ..scene.crop import check_cloud_frame
-from ..scene.labels import LABEL_OBJECT, LABEL_PLACEMENT, SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT
-from ..scene.observation import build_observation_from_cloud
-from ..scene.pointcloud import decode_pointcloud2, stamp_to_ns
-from ..scene.pose import planar_pose_from_message
-from ..tasks import GoalTask, GraspTask, PlaceTask
+from ..robot import RobotModel
+from ..scene.pointcloud import stamp_to_ns
 from . import params
 from .config import PlannerNodeConfig
-from .markers import marker_array, plan_geometry
-from .observation_cache import ObservationCache, observation_key
+from .markers import marker_array
 from .qos import command_qos, latched_qos, stream_qos
+from .request_core import INPUT_NAMES, Executed, PlanRefused, Prepared, RequestSession, not_received
 from .startup import default_planner_config, default_scene_config, load_planner, warm_up
-from .targets import HeldObject, TargetError, goal_in_base, grasp_candidates, held_object, placement_target
-from .trajectory import check_joint_trajectory, trajectory_messages
+from .targets import HeldObject
+from .trajectory import joint_trajectory
 
 POSE_MESSAGES = {"odometry": Odometry, "pose_stamped": PoseStamped, "transform_stamped": TransformStamped}
 POSE_TYPE_NAMES = {"odometry": "nav_msgs/Odometry", "pose_stamped": "geometry_msgs/PoseStamped",
                    "transform_stamped": "geometry_msgs/TransformStamped"}
 KINDS = ("grasp", "place", "goal")
-
-
-class PlanRefused(Exception):
-    """A request that cannot be planned; the message is the service response's one-line reason."""
+__all__ = ["KINDS", "Latest", "PlanOutcome", "PlanRefused", "PlannerNode", "Prepared"]
 
 
 class Latest:
@@ -71,18 +62,6 @@ class Latest:
     def snapshot(self):
         with self._lock:
             return self.msg, self.received_ns
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A request ready for MotionPlanner.plan: the task, the observation, q0 and the base pose."""
-
-    kind: str
-    task: object
-    observation: object
-    q0: np.ndarray
-    pose: object
-    observation_cached: bool
 
 
 @dataclass
@@ -113,20 +92,16 @@ class PlannerNode(Node):
         cfg = self.config
         if planner is None:
             planner = load_planner(cfg.checkpoint, planner_config, RobotModel())
-        self.planner = planner
+        self.session = RequestSession(planner, cfg, self.scene_config)  # the planner, held object, last arm, ...
         self.robot = planner.robot
-        self._velocity_limits = self.robot.velocity_limits(torch.float64).numpy()
+        self.observations = self.session.observations
         if cfg.warmup:
             seconds = warm_up(self.planner, self.scene_config, cfg.timing)
             self.get_logger().info(f"warm-up plan done in {seconds:.2f} s")
 
         self._busy = threading.Lock()
         self._active: tuple[str, float] | None = None
-        self.held: HeldObject | None = None
-        self._last_arm: np.ndarray | None = None
         self.outcomes: list[PlanOutcome] = []
-        self.observations = ObservationCache(size=4)
-        self._requests = 0
 
         inputs = MutuallyExclusiveCallbackGroup()
         services = ReentrantCallbackGroup()
@@ -155,6 +130,24 @@ class PlannerNode(Node):
             f"{self.scan.topic}, pose ({cfg.pose.type}) on {self.pose.topic}; services "
             f"{self.get_fully_qualified_name()}/plan_grasp|plan_place|plan_goal|release")
 
+    @property
+    def planner(self):
+        """The MotionPlanner the requests use (replaceable, e.g. by tests)."""
+        return self.session.planner
+
+    @planner.setter
+    def planner(self, value) -> None:
+        self.session.planner = value
+
+    @property
+    def held(self) -> HeldObject | None:
+        """The object in the gripper after a successful plan_grasp (None once released)."""
+        return self.session.held
+
+    @held.setter
+    def held(self, value: HeldObject | None) -> None:
+        self.session.held = value
+
     # ------------------------------------------------------------------ inputs
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -164,27 +157,23 @@ class PlannerNode(Node):
             latest.update(msg, self._now_ns())
         return callback
 
-    def _fresh(self, latest: Latest, max_age_s: float, what: str):
+    def _fresh(self, role: str, max_age_s: float):
+        """The latest scan / pose / goal, judged by its header stamp (PlanRefused if none or too old)."""
+        latest = {"scan": self.scan, "pose": self.pose, "goal": self.goal}[role]
         msg, _ = latest.snapshot()
         if msg is None:
-            raise PlanRefused(f"no {what} received yet on {latest.topic} ({latest.type_name})")
+            raise not_received(role, latest.topic, latest.type_name)
         if max_age_s > 0:
             age = (self._now_ns() - stamp_to_ns(msg.header.stamp)) / 1e9
             if age > max_age_s:
-                raise PlanRefused(f"{what} is too old: stamped {age:.2f} s ago, more than the "
+                raise PlanRefused(f"{INPUT_NAMES[role]} is too old: stamped {age:.2f} s ago, more than the "
                                   f"{max_age_s:g} s allowed ({latest.topic})")
         return msg
 
-    def _arm_configuration(self) -> np.ndarray:
-        cfg = self.config.arm_state
+    def _joint_state(self):
+        """The latest joint state and its age by receive time."""
         msg, received_ns = self.joints.snapshot()
-        if msg is not None and (cfg.max_age_s == 0 or (self._now_ns() - received_ns) / 1e9 <= cfg.max_age_s):
-            named = dict(zip(msg.name, msg.position))
-            if all(j in named for j in ARM_JOINTS):
-                return np.array([named[j] for j in ARM_JOINTS], dtype=np.float64)
-        if cfg.fallback == "last_plan" and self._last_arm is not None:
-            return self._last_arm.copy()
-        return home_configuration(torch.float64).numpy()[3:]
+        return msg, (self._now_ns() - received_ns) / 1e9
 
     # ------------------------------------------------------------------ services
     def _service(self, kind: str):
@@ -240,98 +229,24 @@ class PlannerNode(Node):
 
     def prepare(self, kind: str) -> Prepared:
         """Check the inputs and build the observation and the task of a request (PlanRefused if unusable)."""
-        cfg = self.config
-        if kind == "place" and self.held is None:
-            raise PlanRefused("nothing is held: plan_place needs a successful plan_grasp first (or it was released)")
-        cloud_msg = self._fresh(self.scan, cfg.scan.max_age_s, "scan")
-        pose_msg = self._fresh(self.pose, cfg.pose.max_age_s, "base pose")
-        goal_msg = self._fresh(self.goal, 0.0, "goal pose") if kind == "goal" else None
-        try:
-            pose = planar_pose_from_message(pose_msg, self.scene_config.max_tilt_deg, cfg.base_frame)
-        except ValueError as exc:
-            raise PlanRefused(f"bad base pose: {exc}") from exc
-        if pose.frame_id != cfg.world_frame:
-            raise PlanRefused(f"frames disagree: the base pose is given in {pose.frame_id!r}, but world_frame is "
-                              f"{cfg.world_frame!r}")
-        if pose.child_frame_id != cfg.base_frame:
-            raise PlanRefused(f"frames disagree: the base pose tracks {pose.child_frame_id!r}, but base_frame is "
-                              f"{cfg.base_frame!r}")
-        if str(cloud_msg.header.frame_id) != pose.frame_id:
-            try:
-                check_cloud_frame(str(cloud_msg.header.frame_id), pose)
-            except ValueError as exc:
-                raise PlanRefused(f"frames disagree: {exc}") from exc
-
-        goal_base = task_points = None
-        if kind == "goal":
-            try:
-                goal_base = goal_in_base(goal_msg, pose, cfg.world_frame, cfg.base_frame)
-            except TargetError as exc:
-                raise PlanRefused(str(exc)) from exc
-            n = self.scene_config.sampling.num_task_points
-            task_points = self.robot.gripper_points_at_pose(torch.as_tensor(goal_base), n).numpy().astype(np.float32)
-        segment = {"grasp": SEGMENT_OBJECT, "place": SEGMENT_PLACEMENT, "goal": SEGMENT_GOAL}[kind]
-        key = observation_key(cloud_msg, pose, segment, task_points, cfg.sampling_seed)
-
-        def build():
-            try:
-                cloud = decode_pointcloud2(cloud_msg, self.scene_config.label_field)
-            except ValueError as exc:
-                raise PlanRefused(f"malformed scan: {exc}") from exc
-            try:
-                return build_observation_from_cloud(cloud, pose, segment, self.scene_config, cfg.sampling_seed,
-                                                    task_points)
-            except ValueError as exc:
-                raise PlanRefused(f"cannot build the observation: {exc}") from exc
-
-        observation, cached = self.observations.get_or_build(key, build)
-        try:
-            if kind == "grasp":
-                object_points = observation.points[observation.labels == LABEL_OBJECT]
-                task = GraspTask("object", object_points, grasp_candidates(object_points, cfg.grasp))
-            elif kind == "place":
-                target = observation.points[observation.labels == LABEL_PLACEMENT]
-                held = self.held
-                task = PlaceTask(held.object_id, held.object_from_tcp, held.object_points, held.extents, target,
-                                 placement_target(target))
-            else:
-                task = GoalTask(goal_base)
-        except (TargetError, ValueError) as exc:
-            raise PlanRefused(f"no usable {kind} target: {exc}") from exc
-        q0 = np.concatenate([[0.0, 0.0, 0.0], self._arm_configuration()])
-        return Prepared(kind, task, observation, q0, pose, cached)
+        return self.session.prepare_request(kind, self._fresh, self._joint_state)
 
     def execute(self, prepared: Prepared, start: float | None = None) -> PlanOutcome:
         """Plan, re-time, check and publish a prepared request (PlanRefused if no valid trajectory)."""
         start = time.perf_counter() if start is None else start
-        cfg, kind = self.config, prepared.kind
-        seed = self.planner.config.seed + (self._requests if cfg.reseed else 0)
-        self._requests += 1
-        result = self.planner.plan(prepared.task, prepared.observation, prepared.q0, seed=seed)
-        if not result.success:
-            raise PlanRefused(f"no valid trajectory: {result.summary()}")
-        try:
-            # in the world frame: base_x / base_y are joints along the world axes, as the base controller
-            # gets them, so their URDF velocity limits hold per world axis
-            timed = retime(result.world_trajectory, cfg.timing, self._velocity_limits)
-        except (TimingError, ValueError) as exc:
-            raise PlanRefused(f"re-timing failed: {exc}") from exc
-        messages = trajectory_messages(timed, cfg.world_frame)
-        for name, msg, joints in (("whole-body", messages.whole, JOINT_NAMES), ("arm", messages.arm, ARM_JOINTS),
-                                  ("base", messages.base, JOINT_NAMES[:3])):
-            problems = check_joint_trajectory(msg, joints)
-            if problems:
-                raise PlanRefused(f"internal error: the {name} trajectory breaks controller rules: {'; '.join(problems)}")
-        self.trajectory_pub.publish(messages.whole)
-        if cfg.output.publish_split:
-            self.arm_pub.publish(messages.arm)
-            self.base_pub.publish(messages.base)
-        self.markers_pub.publish(marker_array(plan_geometry(self.robot, result.world_trajectory), cfg.world_frame,
-                                              self.get_clock().now().to_msg(), cfg.output.marker_lifetime_s))
-        self._last_arm = result.trajectory[-1, 3:].copy()
-        if kind == "grasp":
-            tcp = self.robot.tcp_pose(torch.as_tensor(result.trajectory[-1])).numpy()
-            self.held = held_object(prepared.task.object_id, prepared.task.object_points, tcp)
+        executed = self.session.execute_request(prepared, joint_trajectory, self._publish)
+        if executed.refused:
+            raise PlanRefused(executed.refused)
+        result, timed = executed.result, executed.timed
         seconds = time.perf_counter() - start
         message = f"{result.summary()} | {timed.duration:.1f} s trajectory published | request {seconds:.2f} s"
-        return PlanOutcome(kind, True, message, seconds, result.timings.get("total", 0.0), timed.duration)
+        return PlanOutcome(prepared.kind, True, message, seconds, result.timings.get("total", 0.0), timed.duration)
+
+    def _publish(self, executed: Executed) -> None:
+        cfg = self.config
+        self.trajectory_pub.publish(executed.messages["whole-body"])
+        if cfg.output.publish_split:
+            self.arm_pub.publish(executed.messages["arm"])
+            self.base_pub.publish(executed.messages["base"])
+        self.markers_pub.publish(marker_array(executed.geometry, cfg.world_frame, self.get_clock().now().to_msg(),
+                                              cfg.output.marker_lifetime_s))

@@ -61,11 +61,21 @@ class TrajectoryMessages:
     base: object
 
 
+# (part, its joints, whether its header names the world frame) of every published trajectory
+TRAJECTORY_PARTS = (("whole-body", JOINT_NAMES, True), ("arm", ARM_JOINTS, False), ("base", BASE_JOINTS, True))
+
+
+def trajectory_parts(timed_world: TimedTrajectory, world_frame: str, build=joint_trajectory) -> dict:
+    """part -> JointTrajectory of TRAJECTORY_PARTS, made by ``build(timed, joint_names, frame_id=...)``
+    (rclpy messages by default; bag.messages.joint_trajectory_message makes rosbags ones)."""
+    return {part: build(timed_world, joints, frame_id=world_frame if in_world else "")
+            for part, joints, in_world in TRAJECTORY_PARTS}
+
+
 def trajectory_messages(timed_world: TimedTrajectory, world_frame: str) -> TrajectoryMessages:
     """Whole body (10 joints), arm (joint_1..7) and base (base_x, base_y, base_theta, world frame)."""
-    return TrajectoryMessages(whole=joint_trajectory(timed_world, JOINT_NAMES, frame_id=world_frame),
-                              arm=joint_trajectory(timed_world, ARM_JOINTS),
-                              base=joint_trajectory(timed_world, BASE_JOINTS, frame_id=world_frame))
+    parts = trajectory_parts(timed_world, world_frame)
+    return TrajectoryMessages(whole=parts["whole-body"], arm=parts["arm"], base=parts["base"])
 
 
 def time_seconds(duration) -> float:
