@@ -33,7 +33,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--task", default="all", choices=["goal", "grasp", "place", "all"])
     p.add_argument("--set", dest="sets", default="one", choices=["one", "two", "all"],
                    help="test set one (seen layouts), two (unseen layouts) or both")
-    p.add_argument("--methods", default="expert,guided,unguided,langevin,ompl,ompl-gt",
+    p.add_argument("--methods", default="expert,guided,guided-raw,unguided,unguided-raw,langevin,ompl,ompl-gt",
                    help="comma list of expert, guided, unguided, langevin (one per --langevin-steps), langevin-K, "
                         "ompl (scan collision model), ompl-gt (ground truth)")
     p.add_argument("--out", required=True, help="output directory")
@@ -56,6 +56,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--save-trajectories", action="store_true", help="store every trajectory in the raw JSON")
     p.add_argument("--report-only", action="store_true", help="only re-render results from <out>/raw")
+    p.add_argument("--physics", action="store_true",
+                   help="judge grasping and placement in MuJoCo (close + lift / release + settle) instead of the "
+                        "geometric checks; both verdicts and their agreement are reported")
     return p.parse_args(argv)
 
 
@@ -95,6 +98,9 @@ def header(args: argparse.Namespace, checkpoint: str | None, config) -> list[str
              f"collision tolerance {config.metrics.collision_tolerance * 100:g} cm, dt {config.metrics.dt} s "
              f"(SPARC at {1 / config.metrics.dt:g} Hz, cut-off {config.metrics.sparc.cutoff_hz:g} Hz capped at "
              f"Nyquist {0.5 / config.metrics.dt:g} Hz), smooth threshold {config.metrics.smooth_threshold}"]
+    if getattr(args, "physics", False):
+        lines.append("- Grasp / placement checks: physics (MuJoCo, m2diffuser_ros/physics; docs/notes/issue-11.md), "
+                     "the geometric verdicts kept beside them")
     if checkpoint:
         from ..diffusion.checkpoint import read_metadata
 
@@ -176,16 +182,21 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     langevin = [m for m in methods if m.name.startswith("langevin-")]
     others = [m for m in methods if not m.name.startswith("langevin-")]
+    physics = None
+    if args.physics:
+        from ..physics import PhysicsConfig
+
+        physics = PhysicsConfig()
     try:
         run(groups, others, robot, config, out, resume=not args.no_resume, progress=not args.no_progress,
-            save_trajectories=args.save_trajectories)
+            save_trajectories=args.save_trajectories, physics=physics)
         if langevin:
             lgroups = groups
             if args.langevin_limit is not None:
                 lgroups = [DatasetCases(g.set_name, g.task_name, root, directory=args.set_dir, robot=robot,
                                         limit=min(len(g), args.langevin_limit)) for g in groups]
             run(lgroups, langevin, robot, config, out, resume=not args.no_resume, progress=not args.no_progress,
-                save_trajectories=args.save_trajectories)
+                save_trajectories=args.save_trajectories, physics=physics)
     except KeyboardInterrupt:
         print("\ninterrupted: writing the report of what is on disk (rerun the same command to resume)", file=sys.stderr)
     records = load_records(out)

@@ -71,8 +71,11 @@ def _write(path: Path, data: dict) -> None:
 
 
 def evaluate_case(case, methods, robot: RobotModel, config: EvalConfig, seed: int, done: dict | None = None,
-                  save_trajectories: bool = False, on_result=None) -> dict:
-    """Run ``methods`` on one case (skipping those in ``done``); returns {method: record}."""
+                  save_trajectories: bool = False, on_result=None, physics=None) -> dict:
+    """Run ``methods`` on one case (skipping those in ``done``); returns {method: record}.
+
+    physics: a physics.PhysicsConfig to judge grasping and placement in MuJoCo instead of the
+    geometric checks (both verdicts are kept in the metrics), or None."""
     results = dict(done or {})
     for method in methods:
         if method.name in results or case.task_name not in method.tasks:
@@ -87,6 +90,10 @@ def evaluate_case(case, methods, robot: RobotModel, config: EvalConfig, seed: in
             if out.trajectory is not None:
                 record["metrics"] = evaluate_trajectory(robot, out.trajectory, case.task, case.collision, config.metrics,
                                                         case.object_points, case.expert)
+                if physics is not None:
+                    from ..physics.check import apply_physics
+
+                    record["metrics"] = apply_physics(record["metrics"], case, out.trajectory, physics, seed, robot)
                 if save_trajectories:
                     record["trajectory"] = np.round(out.trajectory, 6).tolist()
         except Exception as exc:  # one failing method must not end a multi-hour run
@@ -100,8 +107,11 @@ def evaluate_case(case, methods, robot: RobotModel, config: EvalConfig, seed: in
 
 
 def run(groups, methods, robot: RobotModel, config: EvalConfig, out: str | Path, resume: bool = True,
-        progress: bool = True, save_trajectories: bool = False) -> list[dict]:
+        progress: bool = True, save_trajectories: bool = False, physics=None) -> list[dict]:
     """Evaluate ``methods`` on every case of ``groups`` (DatasetCases / CaseList objects).
+
+    physics: see ``evaluate_case``; stored grasp / placement results without a physics verdict are
+    then run again.
 
     The seed of case i is ``config.seed + i`` for every method. Returns all records (also those
     found on disk when resuming).
@@ -117,7 +127,9 @@ def run(groups, methods, robot: RobotModel, config: EvalConfig, out: str | Path,
                 stored = json.loads(path.read_text()) if path.is_file() else {}
                 rerun = set() if resume else {m.name for m in methods}
                 done = {k: v for k, v in stored.get("results", {}).items()
-                        if k not in rerun and not str(v.get("error") or "").startswith(UNBUILDABLE)}
+                        if k not in rerun and not str(v.get("error") or "").startswith(UNBUILDABLE)
+                        and not (physics is not None and g.task_name in ("grasp", "place") and v.get("metrics")
+                                 and "physics" not in v["metrics"])}
                 todo = [m for m in methods if g.task_name in m.tasks and m.name not in done]
                 bar.update(sum(g.task_name in m.tasks for m in methods) - len(todo))
                 if not todo:
@@ -146,7 +158,8 @@ def run(groups, methods, robot: RobotModel, config: EvalConfig, out: str | Path,
                                         f"{' ok' if record['metrics'] and record['metrics']['success'] else ''}")
                     bar.update(1)
 
-                results = evaluate_case(case, todo, robot, config, config.seed + i, done, save_trajectories, saved)
+                results = evaluate_case(case, todo, robot, config, config.seed + i, done, save_trajectories, saved,
+                                        physics)
                 records += [results[m.name] for m in methods if m.name in results]
     finally:
         bar.close()

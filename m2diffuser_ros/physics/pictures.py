@@ -1,0 +1,96 @@
+"""PNG strips of the expert's grasps and placements on the committed test sets.
+
+    python -m m2diffuser_ros.physics.pictures --set one --task grasp --indices 0,1,2 --out docs/results/physics/strips
+    python -m m2diffuser_ros.physics.pictures --handmade --out docs/results/physics/strips
+
+One strip per task: start, halfway, the grasp (or release) pose, closed and lifted (or settled),
+with the physics verdict in the title. Only the dataset record is needed (no scan is simulated).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SET_DIRS = {"one": "test1", "two": "test2"}
+
+
+@dataclass
+class RecordCase:
+    """The part of an eval case the physics check reads: id, task, and where its record is."""
+
+    case_id: str
+    task_name: str
+    meta: dict = field(default_factory=dict)
+
+
+def record_case(root: str | Path, set_name: str, task_name: str, index: int) -> tuple[RecordCase, np.ndarray]:
+    """(case, expert trajectory (H, 10)) of record ``index`` of a test set's grasp / place records."""
+    from .check import _records
+
+    directory = Path(root) / SET_DIRS[set_name] / task_name
+    recs = _records(str(directory))
+    if not recs or not 0 <= index < len(recs["task"]):
+        raise IndexError(f"{directory} has no record {index}")
+    case = RecordCase(f"{set_name}-{task_name}-{index:05d}", task_name, {"directory": str(directory), "record": index})
+    return case, np.asarray(recs["trajectory"][index], np.float64)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m m2diffuser_ros.physics.pictures", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--set", dest="set_name", default="one", choices=sorted(SET_DIRS))
+    p.add_argument("--task", default="grasp", choices=["grasp", "place"])
+    p.add_argument("--indices", default="0,1,2", help="comma list of record indices")
+    p.add_argument("--root", default="datasets")
+    p.add_argument("--seed", type=int, default=0, help="base seed: record i gets seed + i, as in m2diffuser-eval")
+    p.add_argument("--handmade", action="store_true", help="the hand-made box grasps and placements instead")
+    p.add_argument("--backend", default="auto", choices=["auto", "mujoco", "matplotlib"])
+    p.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    import torch
+
+    from .check import _records, simulate_case
+    from .render import save_strip
+
+    torch.set_num_threads(1)
+    if args.handmade:
+        return _handmade(Path(args.out), args.backend)
+    for i in [int(t) for t in args.indices.split(",") if t.strip()]:
+        case, traj = record_case(args.root, args.set_name, args.task, i)
+        result, sim = simulate_case(case, traj, seed=args.seed + i)
+        category = str(_records(case.meta["directory"])["object_category"][i])
+        verdict = "success" if result["physics_ok"] else "failure"
+        detail = (f"drift {result['drift_m'] * 100:.1f} cm / {result['drift_deg']:.1f} deg" if args.task == "grasp" else
+                  f"overlap {result['overlap_ratio']:.2f}, tilt {result['tilt_deg']:.0f} deg, "
+                  f"{result['height_above_support_m'] * 100:+.1f} cm")
+        path = save_strip(sim, Path(args.out) / f"{case.case_id}.png",
+                          f"{case.case_id} expert, {category}: physics {verdict} ({detail})", args.backend)
+        print(path, verdict)
+    return 0
+
+
+def _handmade(out: Path, backend: str) -> int:
+    from ..robot.model import RobotModel
+    from .handmade import box_grasp, box_place
+    from .protocols import Simulation
+    from .render import save_strip
+
+    robot = RobotModel()
+    cases = [("handmade-grasp-good", box_grasp(robot, 0.0), "grasp", "top grasp centred on a 5 x 3.5 x 10 cm box"),
+             ("handmade-grasp-3cm-beside", box_grasp(robot, 0.03), "grasp", "the same grasp 3 cm beside the box"),
+             ("handmade-place-good", box_place(robot), "place", "release 2 cm above the table, inside the area"),
+             ("handmade-place-half-off", box_place(robot, 0.0), "place", "release with half the box over the edge")]
+    for name, (scene, traj), protocol, what in cases:
+        sim = Simulation(robot, scene)
+        result = getattr(sim, protocol)(traj)
+        verdict = "success" if result["physics_ok"] else "failure"
+        print(save_strip(sim, out / f"{name}.png", f"{name}: {what}: physics {verdict}", backend), verdict)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
