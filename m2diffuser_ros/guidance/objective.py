@@ -16,6 +16,7 @@ def evaluate_terms(terms, robot: RobotModel, q: torch.Tensor, observation, task,
     q: (B, H, 10) joint units. FK is computed once and shared by every term.
     """
     kin = TrajectoryKinematics.compute(robot, q, surface_points)
+    kin.cached("step_index", lambda: step_index)  # the denoising index, for noise-conditioned terms (learned grasp energy)
     total = q.new_zeros(q.shape[0])
     values: dict[str, TermValue] = {}
     for term in terms:
