@@ -20,13 +20,16 @@ CONSOLE_SCRIPTS = [
     "m2diffuser-sim = m2diffuser_ros.ros.cli:sim_main",
     "m2diffuser-train = m2diffuser_ros.train.cli:main",
     "m2diffuser-eval = m2diffuser_ros.eval.cli:main",
+    "m2diffuser-train-grasp = m2diffuser_ros.grasping.cli:main",
+    "m2diffuser-record = m2diffuser_ros.bag.cli:record_main",
+    "m2diffuser-replay = m2diffuser_ros.bag.cli:replay_main",
 ]
 
 setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["robot/urdf/*.urdf", "assets/*"]},
+    package_data={PACKAGE: ["robot/urdf/*.urdf", "assets/*", "assets/bags/*/*"]},
     include_package_data=True,
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -35,6 +38,7 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/urdf", glob(f"{PACKAGE}/robot/urdf/*.urdf")),
         (f"share/{PACKAGE}/models/m2diffuser_cpu", glob("models/m2diffuser_cpu/*")),
+        (f"share/{PACKAGE}/models/grasp_energy", glob("models/grasp_energy/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

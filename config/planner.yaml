@@ -8,13 +8,13 @@ device: cpu
 threads: 1             # torch threads; 1 avoids oversubscription on shared 2-core CPUs (0: torch default)
 guidance:
   enabled: true
-  inner_steps: 2        # guided updates per denoising step (the paper's code: 2)
+  inner_steps: 1        # guided updates per denoising step (the paper's code: 2; 1 with twice the step is as good with the polish, 2.5x faster)
   refine_steps: 10      # extra iterations at t = 0 (the paper's code: 20)
   grad_clip: 1.0        # elementwise, normalised units (the paper's code: 0.1 with a larger step; see docs/notes/issue-6.md)
-  scale: 0.01           # step = scale * clip(grad): small steps beat large sign-like ones (tuned on test set one)
+  scale: 0.02           # step = scale * clip(grad): small steps beat large sign-like ones (tuned on test set one)
   scale_type: constant  # constant | variance (Eq. 9: mu + Sigma g)
   min_variance: 0.0
-  surface_points: 128
+  surface_points: 64    # robot points per waypoint for the guidance and polish costs (validity uses 1024)
   collision: {weight: 1.0, margin: 0.03, active_below: 10}
   smoothness: {weight: 2.0, base_weight: 1.0, arm_weight: 1.0, active_below: 10}
   joint_limits: {weight: 10.0, margin: 0.02, active_below: 10}
@@ -23,14 +23,28 @@ guidance:
   goal: {weight: 20.0, points: 128, mode: paired, active_below: 20}
   place: {weight: 20.0, active_below: 20}
   grasp: {weight: 20.0, rotation_weight: 0.05, active_below: 20}
+  grasp_energy: analytic  # analytic (nearest candidate, above) | learned (learned_grasp: models/grasp_energy, docs/notes/issue-7.md)
+  learned_grasp: {weight: 1.0, checkpoint: models/grasp_energy, sigma_last: 0.05, sigma_first: 1.0, diffusion_steps: 50, active_below: 20}
+polish:                 # trajectory optimisation after sampling (planner/polish.py; our addition to the paper)
+  enabled: true         # false: the guided sampler's output as is (the paper's Alg. 2 alone)
+  end_iterations: 100   # Adam on the last waypoint: task pose error + limits + collision, blended in by smoothstep
+  end_learning_rate: 0.08       # rad or m per Adam step, constant for 3/4 of the steps, then decaying to
+  end_final_learning_rate: 0.002
+  end_surface_points: 512  # robot points of the last waypoint for its collision cost
+  rotation_weight: 0.05 # goal: |dp|^2 + w * ||R - R*||^2 / 4
+  upright_weight: 0.2   # place: + w * (1 - cos tilt) of the held object
+  trajectory_iterations: 10  # Adam on the guidance costs + the end objective over the whole trajectory
+  trajectory_learning_rate: 0.005
+  reparametrize: true   # resample uniformly in the step-limit norm (fixes step-limit violations exactly)
 validity:
   surface_points: 1024
-  collision_tolerance: 0.01
+  collision_tolerance: -0.01  # m; negative: a clearance of 1 cm to the scan SDF is required (the scan sees surfaces only: thin objects have no inside)
   goal_position_m: 0.04
   goal_orientation_deg: 20.0
   grasp_position_m: 0.03
   grasp_orientation_deg: 20.0
   place_min_overlap: 0.5
+  place_max_tilt_deg: 15.0
 langevin:
   steps: 50
   alpha_start: 0.3

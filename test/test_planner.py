@@ -50,6 +50,7 @@ def observation(occupancy, robot, goal_pose):
 def planner():
     cfg = PlannerConfig(num_candidates=4)
     cfg = replace(cfg, guidance=replace(cfg.guidance, refine_steps=1, inner_steps=1),
+                  polish=replace(cfg.polish, end_iterations=10, trajectory_iterations=2),
                   validity=replace(cfg.validity, surface_points=256), langevin=replace(cfg.langevin, steps=5))
     return MotionPlanner(tiny_model(), config=cfg)
 
@@ -74,7 +75,8 @@ def test_plan_keeps_q0_and_reports_everything(planner, goal, free_observation):
     np.testing.assert_array_equal(result.trajectory[0], q0.astype(np.float64))
     assert (result.all_trajectories[:, 0] == q0.astype(np.float64)).all(), "every candidate starts at q0"
     assert len(result.candidates) == 4 and 0 <= result.best < 4
-    assert set(result.timings) >= {"scene_encoding", "denoising", "guidance", "selection", "total"}
+    assert set(result.timings) >= {"scene_encoding", "denoising", "guidance", "polish", "selection", "total"}
+    assert result.costs["path_length_steps"] > 0, "the polish reports each path's length in steps"
     assert result.timings["guidance"] > 0
     assert {"total", "goal", "collision", "smoothness", "joint_limits"} <= set(result.costs)
     # world frame: the start is the base pose from motion capture

@@ -37,12 +37,14 @@ pytestmark = pytest.mark.ros
 # Few, strong guided steps: the untrained test network's base then ends near its target, so the
 # scene stays inside the crop box for the next request of the pick-and-place sequence.
 FAST = {"planner.num_candidates": 2, "planner.guidance.refine_steps": 0, "planner.guidance.inner_steps": 1,
-        "planner.guidance.scale": 1.0, "planner.guidance.grad_clip": 0.1, "planner.validity.surface_points": 256}
+        "planner.guidance.scale": 1.0, "planner.guidance.grad_clip": 0.1, "planner.validity.surface_points": 256,
+        "planner.polish.end_iterations": 10, "planner.polish.trajectory_iterations": 0}
 OPEN = {"planner.validity.collision_tolerance": 100.0, "planner.validity.self_collision_tolerance": 100.0,
         "planner.validity.limit_tolerance": 100.0, "planner.validity.step_limit_factor": 100.0,
         "planner.validity.grasp_position_m": 100.0, "planner.validity.grasp_orientation_deg": 360.0,
         "planner.validity.goal_position_m": 100.0, "planner.validity.goal_orientation_deg": 360.0,
-        "planner.validity.place_min_overlap": 0.0, "planner.validity.place_height_band_m": [-100.0, 100.0]}
+        "planner.validity.place_min_overlap": 0.0, "planner.validity.place_height_band_m": [-100.0, 100.0],
+        "planner.validity.place_max_tilt_deg": 180.0}
 NS = 1_000_000_000
 
 
@@ -64,7 +66,9 @@ def sim(graph, checkpoint):
     """scan_publisher + vicon_standin (fast playback) + a planner node that publishes every plan."""
     scans = graph.add(ScanPublisher(**graph.node_kwargs({"rate_hz": 5.0})))
     vicon = graph.add(ViconStandin(**graph.node_kwargs({"playback_rate": 60.0})))
-    node = graph.add(PlannerNode(**graph.node_kwargs({"checkpoint": str(checkpoint), **FAST, **OPEN})))
+    # pose.max_age_s: a 2-core CPU under a full test run can stall the process for a second or two; the
+    # age refusal itself is tested on the strict node
+    node = graph.add(PlannerNode(**graph.node_kwargs({"checkpoint": str(checkpoint), **FAST, **OPEN, "pose.max_age_s": 5.0})))
     inboxes = {name: Inbox(graph, JointTrajectory, topic, qos) for name, topic, qos in (
         ("whole", "/planner_node/trajectory", latched_qos()), ("arm", "/arm_controller/joint_trajectory", 10),
         ("base", "/base_controller/joint_trajectory", 10))}
@@ -196,7 +200,8 @@ def strict(graph, checkpoint):
         "checkpoint": str(checkpoint), "warmup": False, "scan.topic": "/strict/points", "pose.topic": "/strict/odom",
         "goal_topic": "/strict/goal", "output.trajectory_topic": "/strict/trajectory",
         "output.arm_topic": "/strict/arm", "output.base_topic": "/strict/base",
-        "output.markers_topic": "/strict/markers", **FAST})))
+        "output.markers_topic": "/strict/markers", "pose.max_age_s": 2.0, **FAST,
+        "planner.polish.enabled": False})))  # the sampler alone: an untrained network then never meets the thresholds
     client = graph.client
     pubs = {"scan": client.create_publisher(PointCloud2, "/strict/points", 10),
             "pose": client.create_publisher(Odometry, "/strict/odom", 10),
@@ -252,8 +257,8 @@ def test_every_refusal_names_its_reason_and_the_node_keeps_answering(graph, stri
     send_pose(graph, strict)
     assert "scan is too old: stamped 30." in ask(graph, "plan_grasp")
     send_scan(graph, strict)
-    send_pose(graph, strict, age_s=3.0)
-    assert "base pose is too old: stamped 3." in ask(graph, "plan_grasp")
+    send_pose(graph, strict, age_s=6.0)
+    assert "base pose is too old: stamped 6." in ask(graph, "plan_grasp")
 
     send_scan(graph, strict, frame="map")
     send_pose(graph, strict)

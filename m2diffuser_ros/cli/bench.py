@@ -17,6 +17,9 @@ BENCHMARKS = {
     "scene": "m2diffuser_ros.scene.bench",
     "sampler": "m2diffuser_ros.diffusion.bench",
     "plan": "m2diffuser_ros.planner.bench",
+    "grasp_energy": "m2diffuser_ros.grasping.bench",
+    "physics": "m2diffuser_ros.physics.bench",
+    "replay": "m2diffuser_ros.bag.bench",
 }
 
 

@@ -88,7 +88,7 @@ class OMPLConfig:
     RRTConnect's largest extension (joint units, m and rad mixed as in the state space).
     resolution: largest per-joint change between two checked states along an edge (0.02 rad moves
     the gripper about 2 cm at full reach). surface_points: 0 takes the planner's validity setting.
-    collision_tolerance: None takes the planner's (1 cm); negative values demand clearance.
+    collision_tolerance: None takes the planner's (validity.collision_tolerance); negative values demand clearance.
     """
 
     time_limit_s: float = 10.0

@@ -20,7 +20,7 @@ from .runner import evaluate_case
 REPO = Path(__file__).resolve().parents[2]
 
 
-def small_table(planner, case, methods: tuple[str, ...] = ("expert", "guided", "unguided", "langevin-50", "ompl", "ompl-gt"),
+def small_table(planner, case, methods: tuple[str, ...] = ("expert", "guided", "guided-raw", "unguided", "langevin-50", "ompl", "ompl-gt"),
                 seed: int = 0, config: EvalConfig | None = None) -> str:
     """Markdown-ish table of one case: success, time, collision depth, SPARC, final errors per method."""
     from ..planner import MotionPlanner
@@ -31,8 +31,10 @@ def small_table(planner, case, methods: tuple[str, ...] = ("expert", "guided", "
     for name in methods:
         if name == "expert":
             built.append(ExpertMethod())
-        elif name in ("guided", "unguided") and planner.model is not None:
-            built.append(PlannerMethod(name, planner.with_method(name)))
+        elif name.removesuffix("-raw") in ("guided", "unguided") and planner.model is not None:
+            cfg = replace(pc, method=name.removesuffix("-raw"),
+                          polish=replace(pc.polish, enabled=pc.polish.enabled and not name.endswith("-raw")))
+            built.append(PlannerMethod(name, MotionPlanner(planner.model, planner.robot, cfg)))
         elif name.startswith("langevin-"):
             cfg = replace(pc, method="langevin", langevin=replace(pc.langevin, steps=int(name.split("-")[1])))
             built.append(PlannerMethod(name, MotionPlanner(planner.model, planner.robot, cfg)))

@@ -1,7 +1,11 @@
 """The compared methods behind one interface: ``method.run(case, seed) -> MethodOutput``.
 
 - ``expert``: the dataset's expert trajectory (the data package's VKC-style optimizer).
-- ``guided`` / ``unguided``: M2Diffuser with / without the optimization (MotionPlanner).
+- ``guided`` / ``unguided``: M2Diffuser with / without the optimization (MotionPlanner), followed by
+  the planner's polish (planner/polish.py, our addition); ``guided-raw`` / ``unguided-raw``: the same
+  without the polish (the paper's method as published).
+- ``guided-learned`` / ``guided-learned-raw``: ``guided`` / ``guided-raw`` with the learned grasp energy
+  (guidance.grasp_energy: learned, models/grasp_energy) in place of the analytic one.
 - ``langevin-K``: Langevin sampling on the same costs without the learned prior, K steps (Table V).
 - ``ompl`` / ``ompl-gt``: RRTConnect + simplification to the expert's goal configuration (goal
   reaching only) on the planner's scan collision model / on the ground truth (an upper bound).
@@ -21,9 +25,12 @@ from ..robot import RobotModel
 from .collision import scan_collision_model
 from .config import EvalConfig
 
-LABELS = {"expert": "Expert", "guided": "M2Diffuser (w/ opt.)", "unguided": "M2Diffuser (w/o opt.)",
+LABELS = {"expert": "Expert", "guided": "M2Diffuser (w/ opt.) + polish", "unguided": "M2Diffuser (w/o opt.) + polish",
+          "guided-raw": "M2Diffuser (w/ opt.)", "unguided-raw": "M2Diffuser (w/o opt.)",
+          "guided-learned": "M2Diffuser (w/ opt., learned grasp energy) + polish",
+          "guided-learned-raw": "M2Diffuser (w/ opt., learned grasp energy)",
           "ompl": "OMPL RRTConnect (scan)", "ompl-gt": "OMPL RRTConnect (ground truth)"}
-DIFFUSER = ("guided", "unguided")
+DIFFUSER = ("guided", "unguided", "guided-raw", "unguided-raw", "guided-learned", "guided-learned-raw")
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / "m2diffuser_cpu"
 
 
@@ -119,7 +126,7 @@ def expand(names: list[str], langevin_steps: tuple[int, ...]) -> list[str]:
         elif n in LABELS or (n.startswith("langevin-") and n.split("-", 1)[1].isdigit() and int(n.split("-", 1)[1]) > 0):
             out.append(n)
         else:
-            raise ValueError(f"unknown method {n!r}; known: expert, guided, unguided, langevin, langevin-<steps>, ompl, ompl-gt")
+            raise ValueError(f"unknown method {n!r}; known: expert, guided, unguided, guided-raw, unguided-raw, langevin, langevin-<steps>, ompl, ompl-gt")
     return list(dict.fromkeys(out))
 
 
@@ -141,8 +148,15 @@ def build_methods(names: list[str], config: EvalConfig, planner_config, robot: R
     for n in names:
         if n == "expert":
             methods.append(ExpertMethod())
+        elif n.startswith("guided-learned"):  # guidance with the learned grasp energy (issue 7) instead of the analytic one
+            guidance = replace(planner_config.guidance, grasp_energy="learned")
+            polish = replace(planner_config.polish, enabled=False) if n.endswith("-raw") else planner_config.polish
+            cfg = replace(planner_config, method="guided", guidance=guidance, polish=polish)
+            methods.append(PlannerMethod(n, MotionPlanner(model, robot, cfg)))
         elif n in DIFFUSER:
-            methods.append(PlannerMethod(n, MotionPlanner(model, robot, replace(planner_config, method=n))))
+            method, raw = n.removesuffix("-raw"), n.endswith("-raw")
+            polish = replace(planner_config.polish, enabled=False) if raw else planner_config.polish
+            methods.append(PlannerMethod(n, MotionPlanner(model, robot, replace(planner_config, method=method, polish=polish))))
         elif n.startswith("langevin-"):
             steps = int(n.split("-", 1)[1])
             cfg = replace(planner_config, method="langevin", langevin=replace(planner_config.langevin, steps=steps))

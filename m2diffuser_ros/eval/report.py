@@ -34,7 +34,7 @@ def _order(records: list[dict], key: str, preferred) -> list[str]:
 
 
 def method_order(records: list[dict]) -> list[str]:
-    pref = ["expert", "guided", "unguided"]
+    pref = ["expert", "guided", "guided-raw", "unguided", "unguided-raw"]
     langevin = sorted({r["method"] for r in records if r["method"].startswith("langevin-")}, key=lambda n: int(n.split("-")[1]))
     return _order(records, "method", pref + langevin + ["ompl", "ompl-gt"])
 
@@ -276,6 +276,10 @@ def write_report(records: list[dict], out: str | Path, header: list[str] | None 
     write_csv(rows, out / "results.csv")
     files = plot(records, out) if plots and records else []
     lines = ["# M2Diffuser benchmark results", ""] + (header or []) + [""] + tables(rows) + cost_table(rows, records)
+    from ..physics.report import has_physics, physics_tables
+
+    if has_physics(records):
+        lines += physics_tables(records, SET_TITLES, TASK_TITLES)
     if files:
         lines += ["## Plots", ""] + [f"![{f.stem}]({f.name})" for f in files] + [""]
     errors = [r for r in records if r.get("error")]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..tasks import TaskType
+from .learned_grasp import LearnedGraspEnergy
 from .terms import (
     AnalyticGraspEnergy,
     CollisionCost,
@@ -26,16 +27,17 @@ class GuidanceConfig:
     units (0.1 in the paper's code). scale: s. scale_type: "variance" multiplies by Σ_t (Eq. 9);
     "constant" takes s·clip(g) regardless of t. min_variance: floor on Σ_t for the update, so
     the refinement iterations at t = 0 still move. surface_points: robot points per waypoint.
+    grasp_energy: which grasp-task energy acts, "analytic" (nearest candidate) or "learned" (learned_grasp).
     """
 
     enabled: bool = True
-    inner_steps: int = 2
+    inner_steps: int = 1
     refine_steps: int = 10
     grad_clip: float = 1.0
-    scale: float = 0.01
+    scale: float = 0.02
     scale_type: str = "constant"
     min_variance: float = 0.0
-    surface_points: int = 128
+    surface_points: int = 64
     collision: CollisionCost = field(default_factory=lambda: CollisionCost(weight=1.0, margin=0.03, active_below=10))
     smoothness: SmoothnessCost = field(default_factory=lambda: SmoothnessCost(weight=2.0, active_below=10))
     joint_limits: JointLimitCost = field(default_factory=lambda: JointLimitCost(weight=10.0, active_below=10))
@@ -44,6 +46,8 @@ class GuidanceConfig:
     goal: GoalEnergy = field(default_factory=lambda: GoalEnergy(weight=20.0, active_below=20))
     place: PlacementEnergy = field(default_factory=lambda: PlacementEnergy(weight=20.0, active_below=20))
     grasp: AnalyticGraspEnergy = field(default_factory=lambda: AnalyticGraspEnergy(weight=20.0, active_below=20))
+    grasp_energy: str = "analytic"
+    learned_grasp: LearnedGraspEnergy = field(default_factory=lambda: LearnedGraspEnergy(weight=1.0, active_below=20))
 
     def __post_init__(self):
         if self.inner_steps < 0 or self.refine_steps < 0:
@@ -54,7 +58,9 @@ class GuidanceConfig:
             raise ValueError(f"scale_type must be 'variance' or 'constant', got {self.scale_type!r}")
         if self.surface_points < 1:
             raise ValueError(f"surface_points must be >= 1, got {self.surface_points}")
-        for term in self.costs() + tuple(self.energies().values()):
+        if self.grasp_energy not in ("analytic", "learned"):
+            raise ValueError(f"grasp_energy must be 'analytic' or 'learned', got {self.grasp_energy!r}")
+        for term in self.costs() + tuple(self.energies().values()) + (self.grasp, self.learned_grasp):
             if term.weight < 0:
                 raise ValueError(f"{term.name}.weight must be >= 0, got {term.weight}")
 
@@ -64,7 +70,8 @@ class GuidanceConfig:
 
     def energies(self) -> dict[int, object]:
         """Task energy e per task type."""
-        return {int(TaskType.GOAL): self.goal, int(TaskType.GRASP): self.grasp, int(TaskType.PLACE): self.place}
+        return {int(TaskType.GOAL): self.goal, int(TaskType.GRASP): self.learned_grasp if self.grasp_energy == "learned" else self.grasp,
+                int(TaskType.PLACE): self.place}
 
     def terms_for(self, task_type: int) -> tuple:
         """All weighted terms acting for one task type (energy first)."""

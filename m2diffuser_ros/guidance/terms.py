@@ -80,6 +80,9 @@ class CollisionCost(WeightedTerm):
         pts = kin.surface
         if int(task.type) in self.skip_last_for:
             pts = pts[:, :-1]
+        if pts.shape[1] == 0:  # a single waypoint that is allowed contact
+            zero = kin.q.new_zeros(kin.q.shape[0])
+            return TermValue(zero, {"min_distance_m": torch.full_like(zero, float("inf"))})
         d = scene_distance(observation.sdf, pts, kin.robot, self.floor_height)  # (B, H', N)
         cost = chomp_hinge(d, self.margin).sum((-1, -2))
         return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})

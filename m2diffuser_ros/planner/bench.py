@@ -1,5 +1,6 @@
 """``m2diffuser-bench plan``: median seconds of a full guided plan (8 candidates, T = 50 +
-refinement) on the bundled scene, and of the unguided sampler in the same run, with their ratio."""
+refinement, then the polish) on the bundled scene, and in the same run of the unguided sampler (no
+guidance, no polish) and of the guided sampler without the polish, with the ratio full plan / sampler."""
 
 from __future__ import annotations
 
@@ -22,8 +23,11 @@ def run(args) -> dict:
     repeats = max(1, min(args.repeats, 10))
     out = {"benchmark": "plan", "device": args.device, "candidates": config.num_candidates,
            "refine_steps": config.guidance.refine_steps, "repeats": repeats}
-    for method in ("unguided", "guided"):
-        p = planner.with_method(method)
+    variants = {"unguided": replace(config, method="unguided", polish=replace(config.polish, enabled=False)),
+                "guided_raw": replace(config, polish=replace(config.polish, enabled=False)),
+                "guided": config}
+    for method, variant in variants.items():
+        p = MotionPlanner(planner.model, robot, variant)
         p.plan(task, obs, q0, seed=0)  # warm-up
         times, phases, valid = [], [], []
         for k in range(repeats):
@@ -35,6 +39,7 @@ def run(args) -> dict:
         out[f"median_{method}_s"] = round(statistics.median(times), 4)
         out[f"{method}_phases_s"] = {k: round(statistics.median(ph[k] for ph in phases), 4) for k in phases[0]}
         out[f"{method}_mean_valid_candidates"] = round(statistics.mean(valid), 2)
+        out[f"{method}_success_rate"] = round(sum(v > 0 for v in valid) / len(valid), 3)
     out["guided_over_unguided"] = round(out["median_guided_s"] / out["median_unguided_s"], 3)
     out["target_guided_s"] = 1.5
     out["target_ratio"] = 2.5

@@ -22,6 +22,7 @@ from ..guidance.objective import evaluate_terms
 from ..guidance.sampler import GuidanceHook, LangevinConfig, langevin_sample
 from ..robot import DOF, RobotModel
 from ..scene.labels import SEGMENT_FOR_TASK_TYPE, SEGMENT_NAMES
+from .polish import PolishConfig, polish
 from .result import PlanResult, to_world_frame
 from .validity import ValidityConfig, check_candidates
 
@@ -32,7 +33,8 @@ METHODS = ("guided", "unguided", "langevin")
 class PlannerConfig:
     """num_candidates: trajectories sampled in parallel. method: guided | unguided | langevin.
     start: where the denoising starts ("noise": N(0, I) as in the paper; "q0": the forward-diffused
-    trajectory resting at q0, see diffusion.sampler.sample). seed: used when plan() gets none. threads: torch intra-op threads (0: leave torch's default; 1,
+    trajectory resting at q0, see diffusion.sampler.sample). polish: trajectory optimisation after
+    sampling (planner.polish; ``enabled: false`` gives the sampler's output as is). seed: used when plan() gets none. threads: torch intra-op threads (0: leave torch's default; 1,
     the default, avoids thread oversubscription on small shared CPUs, where it is also the fastest)."""
 
     num_candidates: int = 8
@@ -42,6 +44,7 @@ class PlannerConfig:
     device: str = "cpu"
     threads: int = 1
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    polish: PolishConfig = field(default_factory=PolishConfig)
     validity: ValidityConfig = field(default_factory=ValidityConfig)
     langevin: LangevinConfig = field(default_factory=LangevinConfig)
 
@@ -127,13 +130,18 @@ class MotionPlanner:
             guidance_seconds = hook.seconds if hook else 0.0
             timings["denoising"] = time.perf_counter() - t1 - guidance_seconds
         timings["guidance"] = guidance_seconds
+        t_polish = time.perf_counter()
+        diagnostics = {}
+        if cfg.polish.enabled:
+            trajs, diagnostics = polish(self.robot, cfg.guidance, cfg.polish, trajs, observation, task)
+        timings["polish"] = time.perf_counter() - t_polish
         t2 = time.perf_counter()
         reports = check_candidates(self.robot, trajs, observation, task, cfg.validity)
         with torch.no_grad():
             total, values = evaluate_terms(cfg.guidance.terms_for(task.type), self.robot, trajs, observation, task,
                                            cfg.guidance.surface_points)
-        per_candidate = [{"total": float(total[b]), **{n: float(v.value[b]) for n, v in values.items()}}
-                         for b in range(len(reports))]
+        per_candidate = [{"total": float(total[b]), **{n: float(v.value[b]) for n, v in values.items()},
+                          **{n: float(v[b]) for n, v in diagnostics.items()}} for b in range(len(reports))]
         order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
         best = order[0]
         timings["selection"] = time.perf_counter() - t2

@@ -56,13 +56,15 @@ def footprint_overlap_ratio(object_pose: np.ndarray, extents: np.ndarray, box: T
 
 
 def place_errors(tcp: np.ndarray, task: PlaceTask) -> dict[str, np.ndarray]:
-    """Overlap ratio with the target area and the height of the object's base above the area (m)."""
+    """Overlap ratio with the target area, the height of the object's base above the area (m), the
+    horizontal distance to the area's centre (m) and the tilt of the object's up axis (deg)."""
     obj = tcp @ np.linalg.inv(task.object_from_tcp)
     bottom = np.einsum("bij,nj->bni", obj[:, :3, :3], task.object_points.astype(np.float64))[..., 2].min(-1) + obj[:, 2, 3]
     return {
         "overlap_ratio": footprint_overlap_ratio(obj, task.object_extents, task.target_box),
         "height_above_target_m": bottom - task.target_box.center[2],
         "position_error_m": np.linalg.norm(obj[:, :2, 3] - task.target_box.center[:2], axis=-1),
+        "tilt_deg": np.degrees(np.arccos(np.clip(obj[:, 2, 2], -1.0, 1.0))),
     }
 
 

@@ -20,13 +20,14 @@ from .task_error import task_errors
 @dataclass(frozen=True)
 class ValidityConfig:
     """Thresholds. collision_tolerance: penetration depth (m) tolerated at the dense surface points
-    (scan SDFs are accurate to about one voxel); surface_points: dense robot points per waypoint;
+    (scan SDFs are accurate to about one voxel; negative: a clearance required instead); surface_points: dense robot points per waypoint;
     floor_height: the floor plane (base frame) that points off the base body must stay above.
     Goal: 4 cm / 20° (the paper). Grasp: distance to the nearest candidate grasp. Place: overlap ratio
-    of the object's footprint with the target area and a band for the object's height above it."""
+    of the object's footprint with the target area, a band for the object's height above it and
+    place_max_tilt_deg: the largest tilt of the object's up axis (it would topple beyond it)."""
 
     surface_points: int = 1024
-    collision_tolerance: float = 0.01
+    collision_tolerance: float = -0.01
     floor_height: float | None = 0.0
     self_collision_tolerance: float = 0.0
     limit_tolerance: float = 1e-6
@@ -37,9 +38,10 @@ class ValidityConfig:
     grasp_orientation_deg: float = 20.0
     place_min_overlap: float = 0.5
     place_height_band_m: tuple[float, float] = (-0.02, 0.05)
+    place_max_tilt_deg: float = 15.0
 
     def __post_init__(self):
-        if self.surface_points < 1 or self.collision_tolerance < 0 or self.step_limit_factor <= 0:
+        if self.surface_points < 1 or not abs(self.collision_tolerance) < 1e3 or self.step_limit_factor <= 0:
             raise ValueError(f"invalid ValidityConfig {self}")
 
 
@@ -133,4 +135,7 @@ def _task_violations(err: dict[str, float], task, cfg: ValidityConfig) -> list[V
         h = err["height_above_target_m"]
         if not lo <= h <= hi:
             out.append(Violation("place_height", -1, h, f"object base {h * 100:.1f} cm from the target surface (allowed {lo * 100:.0f}..{hi * 100:.0f} cm)"))
+        if err["tilt_deg"] > cfg.place_max_tilt_deg:
+            out.append(Violation("place_tilt", -1, err["tilt_deg"],
+                                 f"placed object tilted {err['tilt_deg']:.1f}° > {cfg.place_max_tilt_deg:.0f}°"))
     return out

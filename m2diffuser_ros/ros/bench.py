@@ -26,6 +26,7 @@ OPEN_VALIDITY = {
     "planner.validity.grasp_position_m": 100.0, "planner.validity.grasp_orientation_deg": 360.0,
     "planner.validity.goal_position_m": 100.0, "planner.validity.goal_orientation_deg": 360.0,
     "planner.validity.place_min_overlap": 0.0, "planner.validity.place_height_band_m": [-100.0, 100.0],
+    "planner.validity.place_max_tilt_deg": 180.0,
 }
 
 

@@ -1,0 +1,159 @@
+"""Trajectory polish after the last denoising step — our addition to the paper's Alg. 2.
+
+The guided sampler leaves the final waypoint centimetres and degrees off the task and can exceed
+the per-waypoint step limits. Three cheap stages close that gap, batched over the candidates:
+
+1. **End waypoint**: Adam on q_{H-1} alone (FK of B configurations) against the task's pose target
+   (goal: position² + w·rotation² to the goal pose; grasp / place: the guidance energy of the task,
+   i.e. the nearest candidate grasp or the placement chamfer, plus an upright term for placement) plus the joint limits and the scene
+   collision of that waypoint. The change Δ is blended into the trajectory with a smoothstep
+   s²(3 - 2s) over the horizon (zero at q0, zero velocity at both ends).
+2. **Whole trajectory**: a few Adam iterations on the guidance costs (collision, smoothness,
+   limits, self-collision) plus the end-waypoint objective of stage 1, waypoint 0 fixed.
+3. **Re-parametrisation**: each path is resampled uniformly in the step-limit norm
+   max_j |Δq_j| / limit_j. The path itself does not change, and since that norm obeys the triangle
+   inequality, every step then respects the limits whenever the path's length is ≤ H - 1 steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..guidance.config import GuidanceConfig
+from ..guidance.objective import evaluate_terms
+from ..robot import RobotModel
+from ..tasks import GoalTask, PlaceTask
+
+
+@dataclass(frozen=True)
+class PolishConfig:
+    """enabled: run the polish (false: the sampler's output as is, the paper's method alone).
+    end_iterations: Adam steps on the last waypoint. end_learning_rate (rad or m): step size of the first
+    of those. end_final_learning_rate (rad or m): step size of the last (constant for 3/4 of them, then geometric decay).
+    end_surface_points: robot points of the last waypoint for its collision cost (one waypoint: dense is cheap).
+    rotation_weight: w of the goal pose error |Δp|² + w·||R - R*||²_F / 4 (per unit of 1 - cos θ).
+    upright_weight: placement: weight of 1 - cos(tilt) of the held object's up axis, added to the energy.
+    trajectory_iterations: Adam steps on the costs + end objective over the whole trajectory (0 skips them).
+    trajectory_learning_rate (rad or m): step size of those. reparametrize: resample each path uniformly
+    in the step-limit norm."""
+
+    enabled: bool = True
+    end_iterations: int = 100
+    end_learning_rate: float = 0.08
+    end_final_learning_rate: float = 0.002
+    end_surface_points: int = 512
+    rotation_weight: float = 0.05
+    upright_weight: float = 0.2
+    trajectory_iterations: int = 10
+    trajectory_learning_rate: float = 0.005
+    reparametrize: bool = True
+
+    def __post_init__(self):
+        if self.end_iterations < 0 or self.trajectory_iterations < 0 or self.end_surface_points < 1:
+            raise ValueError(f"polish iterations must be >= 0 and end_surface_points >= 1, got {self}")
+        if min(self.end_learning_rate, self.end_final_learning_rate) <= 0 or self.trajectory_learning_rate <= 0 \
+                or min(self.rotation_weight, self.upright_weight) < 0:
+            raise ValueError(f"polish learning rates must be > 0 and the rotation and upright weights >= 0, got {self}")
+
+
+def goal_pose_error(tcp: torch.Tensor, goal_pose, rotation_weight: float) -> torch.Tensor:
+    """(B,) |p - p*|² + w·||R - R*||²_F / 4 of TCP poses (B, 4, 4) to a goal pose (4, 4)."""
+    goal = torch.as_tensor(goal_pose, dtype=tcp.dtype, device=tcp.device)
+    position = (tcp[:, :3, 3] - goal[:3, 3]).square().sum(-1)
+    rotation = (tcp[:, :3, :3] - goal[:3, :3]).square().sum((-1, -2)) / 4.0
+    return position + rotation_weight * rotation
+
+
+def placement_tilt_cost(tcp: torch.Tensor, task: PlaceTask) -> torch.Tensor:
+    """(B,) 1 - cos(tilt) of the held object's up axis, posed by TCP poses (B, 4, 4) and the in-hand transform."""
+    tcp_from_object = torch.linalg.inv(torch.as_tensor(task.object_from_tcp, dtype=tcp.dtype, device=tcp.device))
+    return 1.0 - (tcp @ tcp_from_object)[:, 2, 2]
+
+
+def smoothstep_blend(q: torch.Tensor, delta: torch.Tensor) -> torch.Tensor:
+    """q (B, H, D) + s²(3 - 2s)·delta (B, D), s = h / (H - 1): waypoint 0 unchanged, the last moved by delta."""
+    s = torch.linspace(0.0, 1.0, q.shape[1], dtype=q.dtype, device=q.device)
+    return q + (s * s * (3.0 - 2.0 * s))[None, :, None] * delta[:, None]
+
+
+def reparametrize_uniform(q: torch.Tensor, step_limits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Resample paths q (B, H, D) at H points equally spaced in the norm max_j |Δq_j| / step_limits_j.
+
+    Returns (resampled (B, H, D) with the same first and last waypoints, path length (B,) in steps).
+    Every resampled step is ≤ length / (H - 1) in that norm (chords are no longer than arcs).
+    """
+    batch, horizon, dof = q.shape
+    steps = ((q[:, 1:] - q[:, :-1]).abs() / step_limits).amax(-1)  # (B, H-1)
+    arc = torch.cat([q.new_zeros(batch, 1), steps.cumsum(-1)], -1)  # (B, H)
+    length = arc[:, -1]
+    target = torch.linspace(0.0, 1.0, horizon, dtype=q.dtype, device=q.device)[None] * length[:, None]
+    upper = torch.searchsorted(arc.contiguous(), target.contiguous(), right=True).clamp(1, horizon - 1)
+    lo_s, hi_s = arc.gather(1, upper - 1), arc.gather(1, upper)
+    w = ((target - lo_s) / (hi_s - lo_s).clamp_min(1e-12)).clamp(0.0, 1.0)
+    index = lambda i: i[..., None].expand(-1, -1, dof)  # noqa: E731
+    lo_q, hi_q = q.gather(1, index(upper - 1)), q.gather(1, index(upper))
+    out = lo_q + w[..., None] * (hi_q - lo_q)
+    out[:, 0], out[:, -1] = q[:, 0], q[:, -1]
+    return out, length
+
+
+def _end_schedule(config: PolishConfig, i: int) -> float:
+    """Learning-rate factor of end iteration i: 1 for the first 3/4, then geometric decay to the final rate."""
+    start = int(0.75 * config.end_iterations)
+    if i < start:
+        return 1.0
+    decay = config.end_final_learning_rate / config.end_learning_rate
+    return decay ** ((i - start) / max(1, config.end_iterations - 1 - start))
+
+
+def _end_objective(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, last: torch.Tensor,
+                   observation, task) -> torch.Tensor:
+    """Weighted task error + joint-limit + collision cost (B,) of last waypoints (B, D)."""
+    energy = guidance.energies()[int(task.type)]
+    pose_target = isinstance(task, GoalTask)
+    terms = (guidance.joint_limits, guidance.collision) + (() if pose_target else (energy,))
+    total, _ = evaluate_terms(terms, robot, last[:, None], observation, task, config.end_surface_points)
+    if pose_target:
+        total = total + energy.weight * goal_pose_error(robot.tcp_pose(last), task.goal_pose, config.rotation_weight)
+    elif isinstance(task, PlaceTask) and config.upright_weight > 0:
+        total = total + energy.weight * config.upright_weight * placement_tilt_cost(robot.tcp_pose(last), task)
+    return total
+
+
+def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q: torch.Tensor, observation,
+           task) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Polish trajectories q (B, H, 10) in joint units; waypoint 0 never moves.
+
+    Returns (polished (B, H, 10), diagnostics: path_length_steps (B,) in the step-limit norm).
+    """
+    q = q.detach().clone()
+    if config.end_iterations:
+        last = q[:, -1].clone().requires_grad_(True)
+        optimizer = torch.optim.Adam([last], lr=config.end_learning_rate)
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda i: _end_schedule(config, i))
+        for _ in range(config.end_iterations):
+            optimizer.zero_grad()
+            _end_objective(robot, guidance, config, last, observation, task).sum().backward()
+            optimizer.step()
+            schedule.step()
+        q = smoothstep_blend(q, last.detach() - q[:, -1])
+    if config.trajectory_iterations:
+        moving = q[:, 1:].clone().requires_grad_(True)
+        optimizer = torch.optim.Adam([moving], lr=config.trajectory_learning_rate)
+        for _ in range(config.trajectory_iterations):
+            optimizer.zero_grad()
+            costs, _ = evaluate_terms(guidance.costs(), robot, torch.cat([q[:, :1], moving], 1), observation, task,
+                                      guidance.surface_points)
+            (costs + _end_objective(robot, guidance, config, moving[:, -1], observation, task)).sum().backward()
+            optimizer.step()
+        q = torch.cat([q[:, :1], moving.detach()], 1)
+    step_limits = robot.step_limits(q.dtype, q.device)
+    if config.reparametrize:
+        q, length = reparametrize_uniform(q, step_limits)
+    else:
+        length = ((q[:, 1:] - q[:, :-1]).abs() / step_limits).amax(-1).sum(-1)
+    limits = robot.joint_limits(q.dtype, q.device)
+    q = torch.maximum(torch.minimum(q, limits[:, 1]), limits[:, 0])  # a box projection: steps only shrink
+    return q, {"path_length_steps": length}

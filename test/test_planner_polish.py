@@ -1,0 +1,161 @@
+"""The trajectory polish (planner/polish.py): step-limit re-parametrisation, the smoothstep blend, and
+the end-waypoint optimisation pulling a missed goal back within tolerance without moving q0."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from m2diffuser_ros.guidance.config import GuidanceConfig
+from m2diffuser_ros.planner.polish import PolishConfig, polish, reparametrize_uniform, smoothstep_blend
+from m2diffuser_ros.planner.task_error import goal_errors
+from m2diffuser_ros.robot import RobotModel, home_configuration
+from m2diffuser_ros.scene.sdf import SceneSDF
+from m2diffuser_ros.tasks import GoalTask
+
+STEP_LIMITS = RobotModel().step_limits(torch.float64)
+
+
+def test_reparametrization_meets_step_limits_and_keeps_the_path():
+    gen = torch.Generator().manual_seed(0)
+    # a path with uneven steps: most tiny, a few far beyond the limits; 20 limit-steps long in all
+    steps = torch.rand((3, 49, 10), generator=gen, dtype=torch.float64) * 0.05 * STEP_LIMITS
+    steps[:, 10] = 6.0 * STEP_LIMITS
+    steps[:, 30] = -5.0 * STEP_LIMITS
+    q = torch.cat([torch.zeros(3, 1, 10, dtype=torch.float64), steps.cumsum(1)], 1)
+    assert ((q[:, 1:] - q[:, :-1]).abs() > STEP_LIMITS).any(), "the input violates the limits"
+    out, length = reparametrize_uniform(q, STEP_LIMITS)
+    assert out.shape == q.shape
+    torch.testing.assert_close(out[:, 0], q[:, 0], rtol=0, atol=0)
+    torch.testing.assert_close(out[:, -1], q[:, -1], rtol=0, atol=0)
+    assert (length < 49).all()
+    ratio = ((out[:, 1:] - out[:, :-1]).abs() / STEP_LIMITS).amax(-1)
+    assert (ratio <= 1.0 + 1e-9).all()
+    # every step is at most length / 49 (a chord is never longer than its arc; equal on straight parts)
+    assert (ratio <= (length / 49)[:, None] + 1e-9).all()
+    assert (ratio.amax(-1) >= 0.9 * length / 49).all()
+
+
+def test_reparametrization_of_a_uniform_straight_line_is_the_identity():
+    line = torch.linspace(0, 1, 50, dtype=torch.float64)[None, :, None] * (10 * STEP_LIMITS)
+    out, length = reparametrize_uniform(line, STEP_LIMITS)
+    torch.testing.assert_close(out, line)
+    assert length.item() == pytest.approx(10.0)
+
+
+def test_smoothstep_blend_moves_only_the_end():
+    q = torch.zeros(2, 50, 10, dtype=torch.float64)
+    delta = torch.ones(2, 10, dtype=torch.float64)
+    out = smoothstep_blend(q, delta)
+    assert (out[:, 0] == 0).all() and torch.allclose(out[:, -1], delta)
+    steps = out[:, 1:] - out[:, :-1]
+    assert (steps >= 0).all() and steps[:, 0].abs().max() < steps[:, 24].abs().max()
+
+
+@pytest.fixture(scope="module")
+def free_problem():
+    robot = RobotModel()
+    shape, voxel, origin = (61, 61, 22), 0.1, np.array([-3.0, -3.0, -0.1])
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in shape], indexing="ij"), -1)
+    floor = (origin + idx * voxel)[..., 2] <= -0.05
+    observation = SimpleNamespace(sdf=SceneSDF.from_occupancy(floor, origin, voxel))
+    target = home_configuration(torch.float64)
+    target[:3] = torch.tensor([0.8, 0.3, 0.2], dtype=torch.float64)
+    task = GoalTask(robot.tcp_pose(target).numpy())
+    start = home_configuration(torch.float64)
+    # a trajectory that ends beside the goal (the arm off by 0.25 rad at three joints)
+    missed = target.clone()
+    missed[[3, 5, 8]] += 0.25
+    s = torch.linspace(0, 1, 50, dtype=torch.float64)[:, None]
+    q = (start + s * (missed - start))[None].repeat(2, 1, 1)
+    return robot, observation, task, q
+
+
+def test_polish_reaches_a_missed_goal_without_moving_q0(free_problem):
+    robot, observation, task, q = free_problem
+    before = goal_errors(robot.tcp_pose(q[:, -1]).numpy(), task)
+    assert before["position_error_m"].min() > 0.08
+    out, info = polish(robot, GuidanceConfig(), PolishConfig(), q, observation, task)
+    after = goal_errors(robot.tcp_pose(out[:, -1]).numpy(), task)
+    assert after["position_error_m"].max() < 0.02, after
+    assert after["orientation_error_deg"].max() < 5.0, after
+    torch.testing.assert_close(out[:, 0], q[:, 0], rtol=0, atol=0)
+    assert ((out[:, 1:] - out[:, :-1]).abs() <= STEP_LIMITS + 1e-9).all()
+    limits = robot.joint_limits(torch.float64)
+    assert ((out >= limits[:, 0]) & (out <= limits[:, 1])).all()
+    assert info["path_length_steps"].shape == (2,)
+
+
+def test_polish_disabled_stages_leave_the_trajectory_alone(free_problem):
+    robot, observation, task, q = free_problem
+    config = PolishConfig(end_iterations=0, trajectory_iterations=0, reparametrize=False)
+    out, _ = polish(robot, GuidanceConfig(), config, q, observation, task)
+    torch.testing.assert_close(out, q)
+
+
+def test_polish_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="iterations"):
+        PolishConfig(end_iterations=-1)
+    with pytest.raises(ValueError, match="learning rates"):
+        PolishConfig(end_learning_rate=0.0)
+
+
+@pytest.mark.slow
+def test_shipped_model_with_polish_plans_the_bundled_goal_and_grasp():
+    """End to end with the shipped checkpoint: guided sampling + polish gives valid plans on the bundled
+    scene, where the sampler alone (polish disabled) does not meet the thresholds."""
+    from dataclasses import replace
+
+    from m2diffuser_ros.grasping.candidates import grasp_candidates
+    from m2diffuser_ros.planner import MotionPlanner
+    from m2diffuser_ros.planner.bundled import goal_problem, grasp_observation
+    from m2diffuser_ros.planner.defaults import DEFAULT_CHECKPOINT, default_planner_config, resolve_checkpoint
+    from m2diffuser_ros.robot import home_configuration
+    from m2diffuser_ros.scene.labels import LABEL_OBJECT
+    from m2diffuser_ros.tasks import GraspTask
+
+    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), default_planner_config())
+    q0 = home_configuration().numpy()
+    goal, goal_obs = goal_problem(planner.robot, 0)
+    obs = grasp_observation(0)
+    points = obs.points[obs.labels == LABEL_OBJECT]
+    grasp = GraspTask("demo_object", points, grasp_candidates(points))
+    for task, observation in ((goal, goal_obs), (grasp, obs)):
+        result = planner.plan(task, observation, q0, seed=0)
+        assert result.success, result.summary()
+        assert ((np.abs(np.diff(result.trajectory, axis=0)) <= STEP_LIMITS.numpy() + 1e-9).all())
+    raw = MotionPlanner(planner.model, planner.robot, replace(planner.config, polish=PolishConfig(enabled=False)))
+    assert not raw.plan(grasp, obs, q0, seed=0).success
+
+
+def _place_task(tilt_deg: float):
+    from m2diffuser_ros.tasks import PlaceTask, TargetBox
+
+    # the TCP 10 cm above the object's origin, approach (z) down; object box 6 x 6 x 10 cm
+    object_from_tcp = np.eye(4)
+    object_from_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    object_from_tcp[2, 3] = 0.10
+    points = np.random.default_rng(0).uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.1], (200, 3))
+    box = TargetBox(np.array([1.0, 0.0, 0.7]), np.array([0.3, 0.3, 0.0]))
+    task = PlaceTask("box", object_from_tcp, points, np.array([0.06, 0.06, 0.1]), points[:50] + [1.0, 0.0, 0.7], box)
+    a = np.radians(tilt_deg)
+    obj = np.eye(4)
+    obj[:3, :3] = [[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]
+    obj[:3, 3] = [1.0, 0.0, 0.7]
+    return task, obj @ object_from_tcp  # base <- TCP = base <- object @ object <- TCP
+
+
+def test_placement_tilt_is_measured_penalised_and_refused():
+    from m2diffuser_ros.planner.polish import placement_tilt_cost
+    from m2diffuser_ros.planner.task_error import place_errors
+    from m2diffuser_ros.planner.validity import ValidityConfig, _task_violations
+
+    for tilt, refused in ((0.0, False), (30.0, True)):
+        task, tcp = _place_task(tilt)
+        err = {k: float(v[0]) for k, v in place_errors(tcp[None], task).items()}
+        assert err["tilt_deg"] == pytest.approx(tilt, abs=1e-6)
+        cost = placement_tilt_cost(torch.as_tensor(tcp[None]), task)
+        assert float(cost[0]) == pytest.approx(1.0 - np.cos(np.radians(tilt)), abs=1e-9)
+        names = [v.constraint for v in _task_violations(err, task, ValidityConfig())]
+        assert ("place_tilt" in names) == refused, names
