@@ -96,7 +96,12 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
         bad = d < -config.collision_tolerance
         if bad.any():
             h = _first(bad)
-            v.append(Violation("collision", h, float(-d.min()), f"scene collision {-d.min() * 100:.1f} cm deep (first at waypoint {h})"))
+            if d.min() < 0:
+                message = f"scene collision {-d.min() * 100:.1f} cm deep (first at waypoint {h})"
+            else:  # a required clearance (negative tolerance) not kept
+                message = (f"scene collision: clearance {d.min() * 100:.1f} cm < the {-config.collision_tolerance * 100:g} cm "
+                           f"required (first at waypoint {h})")
+            v.append(Violation("collision", h, float(-d.min()), message))
         bad = self_d[b] < -config.self_collision_tolerance
         if bad.any():
             h = _first(bad)

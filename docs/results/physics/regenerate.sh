@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 EXPERT_LIMIT="${1:-20}"
-GUIDED_LIMIT="${2:-10}"
+GUIDED_LIMIT="${2:-20}"
 OUT="docs/results/physics"
 EVAL=".venv/bin/m2diffuser-eval"
 [ -f "$OUT/raw.tar.gz" ] && [ ! -d "$OUT/raw" ] && tar xzf "$OUT/raw.tar.gz" -C "$OUT"
