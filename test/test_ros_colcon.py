@@ -7,7 +7,6 @@ checkpoint parameter points at a small UNTRAINED one (start-up mechanics only).
 """
 
 import os
-import signal
 import subprocess
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from rcl_interfaces.srv import GetParameters
 from std_srvs.srv import Trigger
 from test_colcon_build import colcon_install, in_sourced_workspace  # noqa: F401  (module fixture)
 
-from m2diffuser_ros.ros.harness import DISCOVERY_ENV, Graph, isolated_domain_id, tiny_checkpoint
+from m2diffuser_ros.ros.harness import DISCOVERY_ENV, Graph, interrupt, isolated_domain_id, tiny_checkpoint
 
 REPO = Path(__file__).resolve().parent.parent
 SHIPPED_MODEL = REPO / "models" / "m2diffuser_cpu"
@@ -59,12 +58,7 @@ def test_colcon_built_planner_node_runs_like_ros2_run(colcon_install, tmp_path):
             shipped["planner"]["num_candidates"]]
     finally:
         graph.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            code = "killed"
+        code = interrupt(proc)
         log.close()
     output = (tmp_path / "planner_node.log").read_text()
     assert code == 0, f"exit {code}:\n{output[-3000:]}"

@@ -19,6 +19,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from m2diffuser_ros.planner.validity import open_validity_parameters
 from m2diffuser_ros.robot import ARM_JOINTS, BASE_JOINTS, JOINT_NAMES, home_configuration
 from m2diffuser_ros.ros.harness import Graph, Inbox, tiny_checkpoint, wait_for
 from m2diffuser_ros.ros.markers import NS_PATH, NS_SPHERES
@@ -39,12 +40,7 @@ pytestmark = pytest.mark.ros
 FAST = {"planner.num_candidates": 2, "planner.guidance.refine_steps": 0, "planner.guidance.inner_steps": 1,
         "planner.guidance.scale": 1.0, "planner.guidance.grad_clip": 0.1, "planner.validity.surface_points": 256,
         "planner.polish.end_iterations": 10, "planner.polish.trajectory_iterations": 0}
-OPEN = {"planner.validity.collision_tolerance": 100.0, "planner.validity.self_collision_tolerance": 100.0,
-        "planner.validity.limit_tolerance": 100.0, "planner.validity.step_limit_factor": 100.0,
-        "planner.validity.grasp_position_m": 100.0, "planner.validity.grasp_orientation_deg": 360.0,
-        "planner.validity.goal_position_m": 100.0, "planner.validity.goal_orientation_deg": 360.0,
-        "planner.validity.place_min_overlap": 0.0, "planner.validity.place_height_band_m": [-100.0, 100.0],
-        "planner.validity.place_max_tilt_deg": 180.0}
+OPEN = open_validity_parameters()
 NS = 1_000_000_000
 
 
@@ -385,12 +381,11 @@ def test_pose_stamped_input_is_selectable(graph, checkpoint):
 @pytest.mark.slow
 def test_m2diffuser_sim_runs_the_three_nodes_in_one_process(checkpoint, tmp_path):
     import os
-    import signal
     import subprocess
     import sys
     from pathlib import Path
 
-    from m2diffuser_ros.ros.harness import DISCOVERY_ENV, isolated_domain_id
+    from m2diffuser_ros.ros.harness import DISCOVERY_ENV, interrupt, isolated_domain_id
 
     domain = isolated_domain_id(offset=17)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), **DISCOVERY_ENV)
@@ -416,11 +411,6 @@ def test_m2diffuser_sim_runs_the_three_nodes_in_one_process(checkpoint, tmp_path
         assert not response.success and response.message.startswith("no valid trajectory: failed: "), response.message
     finally:
         graph.close()
-        proc.send_signal(signal.SIGINT)
-        try:
-            code = proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            code = "killed"
+        code = interrupt(proc)
         log.close()
     assert code == 0, (tmp_path / "sim.log").read_text()[-3000:]

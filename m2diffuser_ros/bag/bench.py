@@ -21,10 +21,7 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-OPEN_VALIDITY = {"collision_tolerance": 100.0, "self_collision_tolerance": 100.0, "limit_tolerance": 100.0,
-                 "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
-                 "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "place_min_overlap": 0.0,
-                 "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
+from ..planner.validity import OPEN_THRESHOLDS
 
 
 def open_planner_config(config, num_candidates: int = 1, refine_steps: int = 0, surface_points: int = 256, **guidance):
@@ -32,7 +29,7 @@ def open_planner_config(config, num_candidates: int = 1, refine_steps: int = 0, 
     return dataclasses.replace(
         config, num_candidates=num_candidates,
         guidance=dataclasses.replace(config.guidance, refine_steps=refine_steps, **guidance),
-        validity=dataclasses.replace(config.validity, surface_points=surface_points, **OPEN_VALIDITY))
+        validity=dataclasses.replace(config.validity, surface_points=surface_points, **OPEN_THRESHOLDS))
 
 
 def run(args) -> dict:

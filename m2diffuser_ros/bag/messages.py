@@ -142,14 +142,11 @@ def joint_trajectory_message(timed, joint_names, frame_id: str = "") -> Any:
 
     names = list(joint_names)
     cols = [JOINT_NAMES.index(n) for n in names]
-    points = []
-    for h in range(len(timed.times)):
-        last = h == len(timed.times) - 1
-        vel = np.zeros(len(cols)) if last else np.array([float(v) for v in timed.velocities[h, cols]])
-        acc = np.zeros(len(cols)) if last else np.array([float(v) for v in timed.accelerations[h, cols]])
-        points.append(make("trajectory_msgs/msg/JointTrajectoryPoint",
-                           positions=np.array([float(v) for v in timed.positions[h, cols]]), velocities=vel,
-                           accelerations=acc, time_from_start=duration(timed.times[h])))
+    pos, vel, acc = (np.ascontiguousarray(a[:, cols], np.float64)  # copies (fancy indexing), row-contiguous
+                     for a in (timed.positions, timed.velocities, timed.accelerations))
+    vel[-1:] = acc[-1:] = 0.0  # at rest at the last point
+    points = [make("trajectory_msgs/msg/JointTrajectoryPoint", positions=pos[h], velocities=vel[h],
+                   accelerations=acc[h], time_from_start=duration(t)) for h, t in enumerate(timed.times)]
     return make(JOINT_TRAJECTORY, header=header(frame_id, 0), joint_names=names, points=points)
 
 

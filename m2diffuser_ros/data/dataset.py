@@ -43,7 +43,7 @@ def load_records(paths) -> dict[str, np.ndarray]:
     files: list[Path] = []
     for p in [paths] if isinstance(paths, (str, Path)) else paths:
         p = Path(p)
-        files += [p] if p.is_file() else sorted({f for d in [p, *p.rglob("*")] if d.is_dir() for f in unit_files(d)})
+        files += [p] if p.is_file() else unit_files(p, recursive=True)
     parts = [read_unit(f)[0] for f in files]
     parts = [d for d in parts if d]
     if not parts:
@@ -67,6 +67,7 @@ class DemonstrationDataset(Dataset):
         self.records = load_records(paths)
         self.config = config or DataConfig()
         self._robot = robot
+        self._regenerated: tuple[int, tuple] | None = None  # (record, record_points) of the last regenerated record
         tasks = {int(t) for t in tasks}
         self.index: list[tuple[int, int]] = []
         kinds = self.records.get("task", np.zeros(0, np.int64))
@@ -88,14 +89,18 @@ class DemonstrationDataset(Dataset):
     def record(self, r: int) -> dict:
         return {k: v[r] for k, v in self.records.items()}
 
-    def _points(self, rec: dict, task: int) -> tuple[np.ndarray, np.ndarray]:
+    def _points(self, r: int, rec: dict, task: int) -> tuple[np.ndarray, np.ndarray]:
         if "points" in rec:
             pts, seg = rec["points"].astype(np.float32), rec["segments"].astype(np.int64)
             scene = rec["goal_scene_points"].astype(np.float32)
         else:
-            from .generate import record_points
+            # the last record's regenerated points are kept: [i] and task(i), and the grasp and goal
+            # samples of a grasp record, come back to the same record (one scan simulation, not several)
+            if self._regenerated is None or self._regenerated[0] != r:
+                from .generate import record_points
 
-            pts, seg, scene = record_points(rec, _layout(int(rec["layout_seed"])), self.robot, self.config)
+                self._regenerated = (r, record_points(rec, _layout(int(rec["layout_seed"])), self.robot, self.config))
+            pts, seg, scene = self._regenerated[1]
         if task != TaskType.GOAL:
             return pts.astype(np.float32), seg.astype(np.int64)
         goal = torch.as_tensor(rec["final_tcp"], dtype=torch.float32)
@@ -106,7 +111,7 @@ class DemonstrationDataset(Dataset):
     def __getitem__(self, i: int) -> dict:
         r, task = self.index[i]
         rec = self.record(r)
-        pts, seg = self._points(rec, task)
+        pts, seg = self._points(r, rec, task)
         goal = rec["final_tcp"] if task == TaskType.GOAL else rec["goal_pose"]
         return {
             "points": torch.from_numpy(pts), "segments": torch.from_numpy(seg),
@@ -129,7 +134,7 @@ class DemonstrationDataset(Dataset):
         base_from_world = np.linalg.inv(planar_matrix(*rec["start"]))
         if task == TaskType.GOAL:
             return GoalTask(rec["final_tcp"])
-        pts, seg = self._points(rec, task)
+        pts, seg = self._points(r, rec, task)
         if task == TaskType.GRASP:
             obj = _layout(int(rec["layout_seed"])).object(str(rec["object_id"]))
             poses = base_from_world @ obj.pose @ grasp_candidates(obj.spec)

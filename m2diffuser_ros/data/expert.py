@@ -22,27 +22,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..guidance.terms import chomp_hinge
 from ..robot.model import RobotModel, home_configuration
 from .base_path import resample, smooth
 from .config import ExpertConfig
 from .problems import Problem
-from .validate import Validation, validate_trajectories
-
-
-def chomp_hinge(d: torch.Tensor, eps: float) -> torch.Tensor:
-    """CHOMP collision cost of signed distances (Eq. 11): linear inside, quadratic within eps."""
-    return torch.where(d < 0, -d + 0.5 * eps, torch.where(d < eps, (d - eps) ** 2 / (2 * eps), torch.zeros_like(d)))
-
-
-def _hinge(d: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
-    """chomp_hinge with a per-point margin ``eps`` broadcast over d (..., n)."""
-    return torch.where(d < 0, -d + 0.5 * eps, torch.where(d < eps, (d - eps) ** 2 / (2 * eps), torch.zeros_like(d)))
-
-
-def rotation_error_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
-    """Geodesic angle (deg) between rotation matrices (..., 3, 3)."""
-    cos = ((Ra.transpose(-1, -2) @ Rb).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
-    return torch.rad2deg(torch.arccos(cos.clamp(-1.0, 1.0)))
+from .validate import Validation, rotation_error_deg, validate_trajectories
 
 
 @dataclass
@@ -103,9 +88,9 @@ class Expert:
                 inside = ((w[i] >= lo) & (w[i] <= hi)).all(-1)
                 if inside.any():
                     di = torch.where(inside, sdf.query(w[i]), di)
-            c = _hinge(di, eps)
+            c = chomp_hinge(di, eps)
             if prob.target is not None:
-                c = c + _hinge(prob.target[0](w[i]), torch.full_like(eps, cfg.target_margin))
+                c = c + chomp_hinge(prob.target[0](w[i]), torch.full_like(eps, cfg.target_margin))
             costs.append(c.sum(-1))
         return torch.stack(costs)
 

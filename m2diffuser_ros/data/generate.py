@@ -29,7 +29,7 @@ from .config import DataConfig
 from .expert import Expert
 from .layouts import generate_layout, layout_seeds
 from .problems import Problem, ProblemSampler
-from .records import read_unit, unit_files, unit_path, write_summary, write_unit
+from .records import read_stats, unit_files, unit_path, write_summary, write_unit
 from .scan import model_input, simulate_scan
 from .voxels import LayoutGeometry
 
@@ -176,7 +176,7 @@ def generate(job: Job, config: DataConfig, progress: bool = True) -> dict:
     want = job.count // n + (1 if i < job.count % n else 0)
     out = Path(job.output) / job.split / job.task
     robot = RobotModel()
-    have = sum(int(read_unit(f)[1]["valid"]) for f in unit_files(out) if _in_shard(f, job, config))
+    have = sum(int(read_stats(f)["valid"]) for f in unit_files(out) if _in_shard(f, job, config))
     t_start = time.perf_counter()
     bar = tqdm(total=want, initial=min(have, want), desc=f"{job.split}/{job.task} shard {i}/{n}", disable=not progress,
                unit="traj")

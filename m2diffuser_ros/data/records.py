@@ -58,8 +58,18 @@ def read_unit(path: Path) -> tuple[dict[str, np.ndarray], dict]:
     return data, stats
 
 
-def unit_files(directory: str | Path) -> list[Path]:
-    return sorted(Path(directory).glob("unit-*.npz"))
+def read_stats(path: Path) -> dict:
+    """Only a unit's ``stats`` (the sample arrays are not decompressed)."""
+    with np.load(path, allow_pickle=False) as z:
+        return json.loads(str(z["stats"]))
+
+
+def unit_files(directory: str | Path, recursive: bool = False) -> list[Path]:
+    """The unit files in ``directory`` (and, if ``recursive``, in every directory below it), sorted."""
+    root = Path(directory)
+    if recursive:  # rglob("*") also lists symlinked directories, which "**/unit-*.npz" would skip
+        return sorted({f for d in [root, *root.rglob("*")] if d.is_dir() for f in unit_files(d)})
+    return sorted(root.glob("unit-*.npz"))
 
 
 def summarize(directory: str | Path) -> dict:
@@ -69,7 +79,7 @@ def summarize(directory: str | Path) -> dict:
     layouts = set()
     files = unit_files(directory)
     for f in files:
-        _, st = read_unit(f)
+        st = read_stats(f)
         attempts += st["attempts"]
         valid += st["valid"]
         seconds += st["seconds"]

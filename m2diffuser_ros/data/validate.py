@@ -40,7 +40,8 @@ class Validation:
         return asdict(self)
 
 
-def _rot_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
+def rotation_error_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
+    """Geodesic angle (deg) between rotation matrices (..., 3, 3)."""
     cos = ((Ra.transpose(-1, -2) @ Rb).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
     return torch.rad2deg(torch.arccos(cos.clamp(-1.0, 1.0)))
 
@@ -70,7 +71,7 @@ def validate_trajectory(robot: RobotModel, traj: np.ndarray, q0: np.ndarray, goa
     self_d = float(robot.self_collision_distance(q, poses).min())
     g = torch.as_tensor(goal, dtype=torch.float32)
     pos_err = float((T[-1, :3, 3] - g[:3, 3]).norm())
-    rot_err = float(_rot_deg(T[-1, :3, :3], g[:3, :3]))
+    rot_err = float(rotation_error_deg(T[-1, :3, :3], g[:3, :3]))
     checks = {
         "start_mismatch": float(np.abs(np.asarray(traj)[0] - np.asarray(q0)).max()) <= 1e-5,
         "joint_limits": lim_v <= 0.0,

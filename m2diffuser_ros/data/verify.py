@@ -54,8 +54,7 @@ def verify_directory(directory: str | Path, limit: int | None = None, config: Da
     """Re-check every record under ``directory``; returns counts by outcome."""
     config = config or DataConfig()
     robot = RobotModel()
-    files = [f for d in [Path(directory), *Path(directory).rglob("*")] if d.is_dir() for f in unit_files(d)]
-    files = sorted(set(files))[:limit]
+    files = unit_files(directory, recursive=True)[:limit]
     outcome = Counter()
     worst = float("inf")
     for f in tqdm(files, desc="verify", unit="unit"):

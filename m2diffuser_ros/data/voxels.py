@@ -37,10 +37,6 @@ class GridFrame:
         return cls(i0 * pitch, tuple(int(n) for n in (i1 - i0 + 1)), float(pitch))
 
     @property
-    def index0(self) -> np.ndarray:
-        return np.round(self.origin / self.pitch).astype(int)
-
-    @property
     def upper(self) -> np.ndarray:
         return self.origin + (np.asarray(self.shape) - 1) * self.pitch
 

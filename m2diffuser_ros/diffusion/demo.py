@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from .bench import bench_scene, load_default_model, plan_once
+from .network import count_parameters
 
 
 def demo_step(ctx: dict) -> None:
@@ -22,7 +23,7 @@ def demo_step(ctx: dict) -> None:
         points, segments, q0 = bench_scene(model.config, seed=ctx.get("seed", 0))
         where = "the synthetic benchmark scene (goal reaching)"
     traj, enc_s, smp_s = plan_once(model, points, segments, q0, seed=ctx.get("seed", 0))
-    print(f"model: {source}, {sum(p.numel() for p in model.parameters()) / 1e6:.2f} M parameters; scene: {where}")
+    print(f"model: {source}, {count_parameters(model) / 1e6:.2f} M parameters; scene: {where}")
     print(f"sampled {traj.shape[0]} unguided trajectories of {traj.shape[1]} waypoints in {(enc_s + smp_s) * 1e3:.0f} ms "
           f"(scene encoding {enc_s * 1e3:.0f} ms); q0 kept exactly: {bool((traj[:, 0] == q0).all())}")
     robot = ctx.get("robot") or RobotModel()

@@ -30,16 +30,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..data.validate import rotation_error_deg
 from .checkpoint import load_checkpoint
 from .config import TASKS
 from .model import DiffusionModel
 
 PAPER_WO_OPT_COLLISION = {"grasp": 0.34, "place": 0.42, "goal": 0.27}
-
-
-def rotation_error_deg(Ra: torch.Tensor, Rb: torch.Tensor) -> torch.Tensor:
-    cos = ((Ra.transpose(-1, -2) @ Rb).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
-    return torch.rad2deg(torch.arccos(cos.clamp(-1, 1)))
 
 
 def evaluate_sample(model: DiffusionModel, robot, sample: dict, candidates: int, seed: int, tolerance: float) -> list[dict]:

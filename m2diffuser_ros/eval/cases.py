@@ -17,7 +17,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from ..robot import RobotModel
 from ..scene.labels import SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT
@@ -76,6 +75,12 @@ def _geometry(layout_seed: int, pitch: float, z_max: float, fine_pitch: float):
     return LayoutGeometry.build(generate_layout(layout_seed), pitch, z_max, fine_pitch=fine_pitch)
 
 
+def _record_geometry(rec: dict, data_config):
+    """The (cached) LayoutGeometry of a record's layout."""
+    lay = data_config.layouts
+    return _geometry(int(rec["layout_seed"]), lay.sdf_pitch, lay.sdf_z_max, lay.object_pitch)
+
+
 def ground_truth(rec: dict, task_name: str, data_config) -> CollisionModel:
     """The layout's privileged geometry for a record, in its base frame at the start.
 
@@ -86,8 +91,7 @@ def ground_truth(rec: dict, task_name: str, data_config) -> CollisionModel:
     from ..data.grasps import object_sdf
     from ..data.problems import planar_matrix
 
-    lay = data_config.layouts
-    geo = _geometry(int(rec["layout_seed"]), lay.sdf_pitch, lay.sdf_z_max, lay.object_pitch)
+    geo = _record_geometry(rec, data_config)
     world_from_base = planar_matrix(*np.asarray(rec["start"], np.float64))
     if task_name == "place":
         return CollisionModel(WorldQuery(geo.obstacles().query, world_from_base), None, 0.0, "ground_truth")
@@ -102,8 +106,7 @@ def target_points(rec: dict, data_config, count: int = 2048) -> np.ndarray:
     """(count, 3) base-frame surface points of a grasp record's target object (ground-truth mesh)."""
     from ..data.problems import planar_matrix
 
-    lay = data_config.layouts
-    geo = _geometry(int(rec["layout_seed"]), lay.sdf_pitch, lay.sdf_z_max, lay.object_pitch)
+    geo = _record_geometry(rec, data_config)
     pts = geo.layout.object(str(rec["object_id"])).world_mesh.sample(count, seed=int(rec["task_seed"]) % 2**31)
     base_from_world = np.linalg.inv(planar_matrix(*np.asarray(rec["start"], np.float64)))
     return pts @ base_from_world[:3, :3].T + base_from_world[:3, 3]
@@ -119,12 +122,8 @@ def observation_for(rec: dict, task_name: str, sample: dict, data_config, scene_
 
     start = np.asarray(rec["start"], np.float64)
     seed = int(rec["task_seed"])
-    if task_name == "place":
-        pw, lab = simulate_scan(_geometry_layout(rec, data_config), start, data_config.scan, seed,
-                                target_box=target_box_world(rec))
-    else:
-        pw, lab = simulate_scan(_geometry_layout(rec, data_config), start, data_config.scan, seed,
-                                target_object=str(rec["object_id"]))
+    target = {"target_box": target_box_world(rec)} if task_name == "place" else {"target_object": str(rec["object_id"])}
+    pw, lab = simulate_scan(_geometry_layout(rec, data_config), start, data_config.scan, seed, **target)
     labels = lab.astype(np.int64)
     segment = {"goal": SEGMENT_GOAL, "grasp": SEGMENT_OBJECT, "place": SEGMENT_PLACEMENT}[task_name]
     task_pts = None
@@ -139,8 +138,7 @@ def observation_for(rec: dict, task_name: str, sample: dict, data_config, scene_
 
 
 def _geometry_layout(rec: dict, data_config):
-    lay = data_config.layouts
-    return _geometry(int(rec["layout_seed"]), lay.sdf_pitch, lay.sdf_z_max, lay.object_pitch).layout
+    return _record_geometry(rec, data_config).layout
 
 
 class DatasetCases:
@@ -195,13 +193,3 @@ class DatasetCases:
                   "directory": str(self.directory)},
         )
 
-
-def first_case(set_name: str, task_name: str, root: str | Path = "datasets", robot: RobotModel | None = None) -> EvalCase:
-    """The first case of a test set (the demo's bundled task)."""
-    return DatasetCases(set_name, task_name, root, robot=robot, limit=1)[0]
-
-
-def torch_threads(n: int) -> None:
-    """Long runs share two cores with other work: one intra-op thread unless told otherwise."""
-    if n > 0:
-        torch.set_num_threads(n)

@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .config import EvalConfig, load_eval_config
-from .methods import ExpertMethod, OMPLMethod, PlannerMethod, label
+from .methods import build_methods, label
 from .runner import evaluate_case
 
 REPO = Path(__file__).resolve().parents[2]
@@ -23,27 +23,18 @@ REPO = Path(__file__).resolve().parents[2]
 def small_table(planner, case, methods: tuple[str, ...] = ("expert", "guided", "guided-raw", "unguided", "langevin-50", "ompl", "ompl-gt"),
                 seed: int = 0, config: EvalConfig | None = None) -> str:
     """Markdown-ish table of one case: success, time, collision depth, SPARC, final errors per method."""
-    from ..planner import MotionPlanner
-
     config = config or load_eval_config()
-    pc = planner.config
+    shown = [n for n in methods if n == "expert" or n.startswith("langevin-")
+             or (n.removesuffix("-raw") in ("guided", "unguided") and planner.model is not None)
+             or (n in ("ompl", "ompl-gt") and case.task_name == "goal" and case.expert is not None)]
+    ompl_config = replace(config, ompl=replace(config.ompl, time_limit_s=5.0))
     built = []
-    for name in methods:
-        if name == "expert":
-            built.append(ExpertMethod())
-        elif name.removesuffix("-raw") in ("guided", "unguided") and planner.model is not None:
-            cfg = replace(pc, method=name.removesuffix("-raw"),
-                          polish=replace(pc.polish, enabled=pc.polish.enabled and not name.endswith("-raw")))
-            built.append(PlannerMethod(name, MotionPlanner(planner.model, planner.robot, cfg)))
-        elif name.startswith("langevin-"):
-            cfg = replace(pc, method="langevin", langevin=replace(pc.langevin, steps=int(name.split("-")[1])))
-            built.append(PlannerMethod(name, MotionPlanner(planner.model, planner.robot, cfg)))
-        elif name in ("ompl", "ompl-gt") and case.task_name == "goal" and case.expert is not None:
-            try:
-                built.append(OMPLMethod(planner.robot, replace(config, ompl=replace(config.ompl, time_limit_s=5.0)), pc.validity,
-                                        ground_truth=name == "ompl-gt"))
-            except RuntimeError:
-                pass  # OMPL not installed: leave the row out
+    for name in shown:
+        try:
+            built += build_methods([name], ompl_config, planner.config, planner.robot, model=planner.model)
+        except RuntimeError:  # OMPL not installed: leave the row out
+            if name not in ("ompl", "ompl-gt"):
+                raise
     results = evaluate_case(case, built, planner.robot, config, seed)
     lines = [f"{case.case_id} ({case.task_name}, {case.category or 'no category'}; seed {seed}; ground-truth geometry)",
              f"{'method':<32} {'success':>7} {'time s':>7} {'coll. cm':>8} {'cfg SPARC':>9} {'EE SPARC':>8} "

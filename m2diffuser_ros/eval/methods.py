@@ -148,15 +148,12 @@ def build_methods(names: list[str], config: EvalConfig, planner_config, robot: R
     for n in names:
         if n == "expert":
             methods.append(ExpertMethod())
-        elif n.startswith("guided-learned"):  # guidance with the learned grasp energy (issue 7) instead of the analytic one
-            guidance = replace(planner_config.guidance, grasp_energy="learned")
+        elif n in DIFFUSER:  # "-raw": without the polish; "guided-learned": the learned grasp energy (issue 7)
+            learned = n.startswith("guided-learned")
             polish = replace(planner_config.polish, enabled=False) if n.endswith("-raw") else planner_config.polish
-            cfg = replace(planner_config, method="guided", guidance=guidance, polish=polish)
+            guidance = replace(planner_config.guidance, grasp_energy="learned") if learned else planner_config.guidance
+            cfg = replace(planner_config, method="guided" if learned else n.removesuffix("-raw"), guidance=guidance, polish=polish)
             methods.append(PlannerMethod(n, MotionPlanner(model, robot, cfg)))
-        elif n in DIFFUSER:
-            method, raw = n.removesuffix("-raw"), n.endswith("-raw")
-            polish = replace(planner_config.polish, enabled=False) if raw else planner_config.polish
-            methods.append(PlannerMethod(n, MotionPlanner(model, robot, replace(planner_config, method=method, polish=polish))))
         elif n.startswith("langevin-"):
             steps = int(n.split("-", 1)[1])
             cfg = replace(planner_config, method="langevin", langevin=replace(planner_config.langevin, steps=steps))

@@ -221,12 +221,11 @@ def place_check(tcp: np.ndarray, task: PlaceTask, config: MetricsConfig) -> dict
     fall otherwise; the physics issue will replace this by 600 settled simulation steps).
     Also returns the horizontal centre distance to the target area (m; the paper's Fig. 9b)."""
     e = {k: float(v[0]) for k, v in place_errors(tcp[None], task).items()}
-    obj = task.object_pose(tcp)
-    tilt = float(np.degrees(np.arccos(np.clip(obj[2, 2], -1.0, 1.0))))
     lo, hi = config.place_height_band_m
-    ok = e["overlap_ratio"] >= config.place_min_overlap and lo <= e["height_above_target_m"] <= hi and tilt <= config.place_max_tilt_deg
+    ok = (e["overlap_ratio"] >= config.place_min_overlap and lo <= e["height_above_target_m"] <= hi
+          and e["tilt_deg"] <= config.place_max_tilt_deg)
     return {"place_ok": bool(ok), "overlap_ratio": e["overlap_ratio"], "height_above_target_m": e["height_above_target_m"],
-            "tilt_deg": tilt, "center_distance_m": e["position_error_m"]}
+            "tilt_deg": e["tilt_deg"], "center_distance_m": e["position_error_m"]}
 
 
 def final_errors(robot: RobotModel, tcp: np.ndarray, task, config: MetricsConfig, object_points: np.ndarray | None,

@@ -67,8 +67,7 @@ def run(args) -> dict:
 
     def term_grad():
         x = q.clone().requires_grad_(True)
-        kin = TrajectoryKinematics.compute(robot, x, 16)
-        kin.cached("step_index", lambda: 5)
+        kin = TrajectoryKinematics.compute(robot, x, 16, step_index=5)
         (g,) = torch.autograd.grad(term(kin, None, grasp).value.sum(), x)
         return g
 

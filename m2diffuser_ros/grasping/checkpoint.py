@@ -89,20 +89,9 @@ def cached_grasp_energy(path: str) -> GraspEnergyNetwork:
 
 
 def resolve_checkpoint(path: str) -> Path:
-    """An absolute path as is; a relative one against the working directory, then the repository
-    root, then share/m2diffuser_ros (colcon install)."""
-    p = Path(path)
-    if p.is_absolute() or p.exists():
-        return p
-    repo = Path(__file__).resolve().parents[2] / p
-    if repo.exists():
-        return repo
-    try:
-        from ament_index_python.packages import get_package_share_directory
+    """The first of planner.defaults.checkpoint_candidates (as given or from the working directory,
+    the repository root, share/m2diffuser_ros of a colcon install) that exists; else the repository
+    path, for the loader's error message."""
+    from ..planner.defaults import REPO_ROOT, checkpoint_candidates
 
-        share = Path(get_package_share_directory("m2diffuser_ros")) / p
-        if share.exists():
-            return share
-    except Exception:  # noqa: BLE001 - no ament index: keep the repository path for the error message
-        pass
-    return repo
+    return next((p for p in checkpoint_candidates(path) if p.exists()), REPO_ROOT / path)

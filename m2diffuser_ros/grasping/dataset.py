@@ -124,7 +124,8 @@ def load_split(path: str | Path) -> list[InstanceGrasps]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no grasp data at {path}: generate it with m2diffuser-train-grasp --generate")
-    d = np.load(path)
+    with np.load(path) as npz:  # read each array once: every npz[name] decompresses it again
+        d = {name: npz[name] for name in npz.files}
     gi, bi = np.concatenate([[0], np.cumsum(d["good_count"])]), np.concatenate([[0], np.cumsum(d["bad_count"])])
     return [InstanceGrasps(str(c), int(s), d["points"][k], d["good"][gi[k]:gi[k + 1]], d["bad"][bi[k]:bi[k + 1]])
             for k, (c, s) in enumerate(zip(d["categories"], d["seeds"], strict=True))]

@@ -11,6 +11,7 @@ import hashlib
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -19,8 +20,15 @@ from ..tasks import GraspTask
 from .state import TrajectoryKinematics
 from .terms import TermValue, WeightedTerm
 
-STEP_INDEX_KEY = "step_index"  # TrajectoryKinematics cache entry: the denoising index i (None: not sampling)
 _ENCODINGS: OrderedDict = OrderedDict()
+
+
+@lru_cache(maxsize=4)
+def _network(checkpoint: str):
+    """The energy network of a checkpoint setting, resolved and loaded once per process (called every step)."""
+    from ..grasping.checkpoint import cached_grasp_energy, resolve_checkpoint
+
+    return cached_grasp_energy(str(resolve_checkpoint(checkpoint)))
 
 
 def object_encoding(net, object_points: np.ndarray):
@@ -70,14 +78,12 @@ class LearnedGraspEnergy(WeightedTerm):
         return math.exp(math.log(self.sigma_last) + frac * (math.log(self.sigma_first) - math.log(self.sigma_last)))
 
     def network(self):
-        from ..grasping.checkpoint import cached_grasp_energy, resolve_checkpoint
-
-        return cached_grasp_energy(str(resolve_checkpoint(self.checkpoint)))
+        return _network(self.checkpoint)
 
     def __call__(self, kin: TrajectoryKinematics, observation, task: GraspTask) -> TermValue:
         net = self.network()
         enc, centre = object_encoding(net, task.object_points)
-        sigma = self.sigma_at(kin.cached(STEP_INDEX_KEY, lambda: None))
+        sigma = self.sigma_at(kin.step_index)
         tcp = kin.final_tcp  # (B, 4, 4) base frame
         local = tcp.to(torch.float32)
         local = torch.cat([local[:, :3, :3], (local[:, :3, 3] - centre)[..., None]], -1)

@@ -15,12 +15,15 @@ def evaluate_terms(terms, robot: RobotModel, q: torch.Tensor, observation, task,
 
     q: (B, H, 10) joint units. FK is computed once and shared by every term.
     """
-    kin = TrajectoryKinematics.compute(robot, q, surface_points)
-    kin.cached("step_index", lambda: step_index)  # the denoising index, for noise-conditioned terms (learned grasp energy)
-    total = q.new_zeros(q.shape[0])
+    return weighted_total(terms, TrajectoryKinematics.compute(robot, q, surface_points, step_index), observation, task)
+
+
+def weighted_total(terms, kin: TrajectoryKinematics, observation, task) -> tuple[torch.Tensor, dict[str, TermValue]]:
+    """evaluate_terms on given kinematics (callers that need more of the same FK, e.g. the TCP pose)."""
+    total = kin.q.new_zeros(kin.q.shape[0])
     values: dict[str, TermValue] = {}
     for term in terms:
-        if term.weight == 0 or (step_index is not None and step_index >= term.active_below):
+        if term.weight == 0 or (kin.step_index is not None and kin.step_index >= term.active_below):
             continue
         value = term(kin, observation, task)
         values[term.name] = value

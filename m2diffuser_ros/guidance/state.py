@@ -19,17 +19,19 @@ class TrajectoryKinematics:
     """FK of a batch of trajectories q (B, H, 10) in the robot-centric base frame, shared by all terms.
 
     poses: (B, H, F, 4, 4) frame poses; surface: (B, H, N, 3) robot surface points (N =
-    surface_points); final_tcp: (B, 4, 4). ``robot`` gives access to derived quantities (spheres).
+    surface_points); final_tcp: (B, 4, 4); step_index: the denoising index, for noise-conditioned terms. ``robot`` gives access to derived quantities (spheres).
     """
 
     q: torch.Tensor
     robot: RobotModel
     surface_points: int = 128
+    step_index: int | None = None  # the denoising index i of this evaluation (None: outside sampling)
     _cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def compute(cls, robot: RobotModel, q: torch.Tensor, surface_points: int) -> TrajectoryKinematics:
-        return cls(q=q, robot=robot, surface_points=surface_points)
+    def compute(cls, robot: RobotModel, q: torch.Tensor, surface_points: int,
+                step_index: int | None = None) -> TrajectoryKinematics:
+        return cls(q=q, robot=robot, surface_points=surface_points, step_index=step_index)
 
     def cached(self, key: str, fn):
         """Memoise a derived tensor (e.g. self-collision distances) for this step."""

@@ -35,8 +35,9 @@ class WeightedTerm:
     active_below: int = 1_000_000
 
 
-def chomp_hinge(distance: torch.Tensor, margin: float) -> torch.Tensor:
-    """CHOMP collision potential Φ of Eq. 11 for signed distances (any shape).
+def chomp_hinge(distance: torch.Tensor, margin: float | torch.Tensor) -> torch.Tensor:
+    """CHOMP collision potential Φ of Eq. 11 for signed distances (any shape; ``margin`` a float or a
+    tensor broadcast over them, e.g. per point).
 
     -d + ε/2 inside (d < 0), (d - ε)² / (2ε) within the margin, 0 beyond it. C¹ at 0 and ε.
     """
@@ -204,6 +205,14 @@ class PlacementEnergy(WeightedTerm):
         return TermValue(chamfer_squared(posed, target), {"xy_offset_m": (obj[:, :2, 3] - centre).detach().norm(dim=-1)})
 
 
+def pose_distance_sq(poses: torch.Tensor, targets: torch.Tensor, rotation_weight: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """|p - p_k|² + w·||R - R_k||²_F / 4 (= 1 - cos θ for a rotation θ apart) of poses (B, 4, 4) to targets
+    (K, 4, 4): (distance (B, K), squared position part (B, K))."""
+    position = (poses[:, None, :3, 3] - targets[None, :, :3, 3]).square().sum(-1)
+    rotation = (poses[:, None, :3, :3] - targets[None, :, :3, :3]).square().sum((-1, -2)) / 4.0
+    return position + rotation_weight * rotation, position
+
+
 def _flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
     """The same parallel-jaw grasp with the fingers swapped: rotate 180° about the approach (z)."""
     flip = torch.diag(torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=poses.dtype, device=poses.device))
@@ -226,8 +235,6 @@ class AnalyticGraspEnergy(WeightedTerm):
         cands = kin.cached("grasp_cands", lambda: (lambda c: torch.cat([c, _flip_about_approach(c)]))(
             torch.as_tensor(task.grasp_poses, dtype=dtype, device=device)))
         tcp = kin.final_tcp
-        pos = (tcp[:, None, :3, 3] - cands[None, :, :3, 3]).square().sum(-1)
-        rot = (tcp[:, None, :3, :3] - cands[None, :, :3, :3]).square().sum((-1, -2)) / 4.0
-        d = pos + self.rotation_weight * rot  # (B, 2K)
+        d, pos = pose_distance_sq(tcp, cands, self.rotation_weight)  # (B, 2K)
         energy, best = d.min(dim=-1)
         return TermValue(energy, {"position_error_m": pos.detach().gather(1, best[:, None])[:, 0].sqrt()})

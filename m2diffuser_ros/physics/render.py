@@ -25,9 +25,7 @@ FOCUS_LABELS = ("at the grasp", "before release")
 def _camera_params(sim: Simulation, frames) -> tuple[np.ndarray, float, float, float]:
     """(lookat (3,), distance, azimuth deg, elevation deg) shared by a strip: the object where the
     gripper closes or releases, seen from the robot's side."""
-    focus = next((f for f in frames if f.label in FOCUS_LABELS), frames[-1])
-    sim.data.qpos[:] = focus.qpos
-    sim.mj.mj_forward(sim.model, sim.data)
+    _pose(sim, next((f for f in frames if f.label in FOCUS_LABELS), frames[-1]).qpos)
     look = sim.data.xpos[sim.h.object_body].copy()
     base = sim.data.xpos[sim.model.body("base_link").id]
     heading = math.degrees(math.atan2(look[1] - base[1], look[0] - base[0]))

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
+from ..planner.result import to_world_frame
 from ..planner.timing import TimingConfig, TimingError, retime
 
 
@@ -31,11 +32,7 @@ class ControlSamples:
 
 def to_world(q: np.ndarray, start: np.ndarray) -> np.ndarray:
     """Robot-centric (H, 10) -> world-frame base joints (start = world x, y, yaw at planning)."""
-    q = np.array(q, np.float64)
-    c, s = np.cos(start[2]), np.sin(start[2])
-    x, y = q[:, 0].copy(), q[:, 1].copy()
-    q[:, 0], q[:, 1], q[:, 2] = start[0] + c * x - s * y, start[1] + s * x + c * y, q[:, 2] + start[2]
-    return q
+    return to_world_frame(np.asarray(q, np.float64), start)
 
 
 def to_start_frame(q: np.ndarray, qd: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

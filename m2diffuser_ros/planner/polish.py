@@ -22,7 +22,9 @@ from dataclasses import dataclass
 import torch
 
 from ..guidance.config import GuidanceConfig
-from ..guidance.objective import evaluate_terms
+from ..guidance.objective import evaluate_terms, weighted_total
+from ..guidance.state import TrajectoryKinematics
+from ..guidance.terms import pose_distance_sq
 from ..robot import RobotModel
 from ..tasks import GoalTask, PlaceTask
 
@@ -61,9 +63,7 @@ class PolishConfig:
 def goal_pose_error(tcp: torch.Tensor, goal_pose, rotation_weight: float) -> torch.Tensor:
     """(B,) |p - p*|² + w·||R - R*||²_F / 4 of TCP poses (B, 4, 4) to a goal pose (4, 4)."""
     goal = torch.as_tensor(goal_pose, dtype=tcp.dtype, device=tcp.device)
-    position = (tcp[:, :3, 3] - goal[:3, 3]).square().sum(-1)
-    rotation = (tcp[:, :3, :3] - goal[:3, :3]).square().sum((-1, -2)) / 4.0
-    return position + rotation_weight * rotation
+    return pose_distance_sq(tcp, goal[None], rotation_weight)[0][:, 0]
 
 
 def placement_tilt_cost(tcp: torch.Tensor, task: PlaceTask) -> torch.Tensor:
@@ -114,11 +114,12 @@ def _end_objective(robot: RobotModel, guidance: GuidanceConfig, config: PolishCo
     energy = guidance.energies()[int(task.type)]
     pose_target = isinstance(task, GoalTask)
     terms = (guidance.joint_limits, guidance.collision) + (() if pose_target else (energy,))
-    total, _ = evaluate_terms(terms, robot, last[:, None], observation, task, config.end_surface_points)
+    kin = TrajectoryKinematics.compute(robot, last[:, None], config.end_surface_points)
+    total, _ = weighted_total(terms, kin, observation, task)
     if pose_target:
-        total = total + energy.weight * goal_pose_error(robot.tcp_pose(last), task.goal_pose, config.rotation_weight)
+        total = total + energy.weight * goal_pose_error(kin.final_tcp, task.goal_pose, config.rotation_weight)
     elif isinstance(task, PlaceTask) and config.upright_weight > 0:
-        total = total + energy.weight * config.upright_weight * placement_tilt_cost(robot.tcp_pose(last), task)
+        total = total + energy.weight * config.upright_weight * placement_tilt_cost(kin.final_tcp, task)
     return total
 
 

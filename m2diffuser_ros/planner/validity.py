@@ -45,6 +45,18 @@ class ValidityConfig:
             raise ValueError(f"invalid ValidityConfig {self}")
 
 
+# Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
+OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "self_collision_tolerance": 100.0, "limit_tolerance": 100.0,
+                   "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
+                   "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "place_min_overlap": 0.0,
+                   "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
+
+
+def open_validity_parameters(prefix: str = "planner.validity.") -> dict:
+    """OPEN_THRESHOLDS as ROS parameter overrides (dotted names, lists for arrays)."""
+    return {prefix + k: list(v) if isinstance(v, tuple) else v for k, v in OPEN_THRESHOLDS.items()}
+
+
 @dataclass(frozen=True)
 class Violation:
     """One failed check: constraint name, first waypoint at fault (-1: the task), amount, description."""

@@ -262,10 +262,6 @@ class RobotModel:
             body_of(name)
         return body
 
-    def _body_hops(self, a: int, b: int) -> int:
-        # the arm is a serial chain of bodies, so hops = index difference
-        return abs(a - b)
-
     @cached_property
     def _spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(S, 3) sphere centres in link frames, (S,) radii, (S,) frame indices."""

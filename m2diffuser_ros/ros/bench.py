@@ -18,16 +18,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..planner.validity import open_validity_parameters
+
 REPEATS = 10
 SHIPPED = Path(__file__).resolve().parents[2] / "models" / "m2diffuser_cpu"
-OPEN_VALIDITY = {
-    "planner.validity.collision_tolerance": 100.0, "planner.validity.self_collision_tolerance": 100.0,
-    "planner.validity.limit_tolerance": 100.0, "planner.validity.step_limit_factor": 100.0,
-    "planner.validity.grasp_position_m": 100.0, "planner.validity.grasp_orientation_deg": 360.0,
-    "planner.validity.goal_position_m": 100.0, "planner.validity.goal_orientation_deg": 360.0,
-    "planner.validity.place_min_overlap": 0.0, "planner.validity.place_height_band_m": [-100.0, 100.0],
-    "planner.validity.place_max_tilt_deg": 180.0,
-}
+OPEN_VALIDITY = open_validity_parameters()  # every plan is published (node parameters)
 
 
 def run(args) -> dict:

@@ -9,6 +9,8 @@ planning quality.
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
 import threading
 import time
 import traceback
@@ -35,6 +37,16 @@ def wait_for(predicate: Callable[[], bool], timeout: float, what: str, interval:
         if time.monotonic() > deadline:
             raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
         time.sleep(interval)
+
+
+def interrupt(proc: subprocess.Popen, timeout: float = 30.0) -> int | str:
+    """Stop ``proc`` as Ctrl-C would (SIGINT); its exit code, or "killed" if it outlived ``timeout`` s."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return "killed"
 
 
 class Graph:

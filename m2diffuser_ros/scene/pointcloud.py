@@ -237,7 +237,7 @@ def decode_pointcloud2(msg: Any, label_field: str | None = "label",
     return DecodedCloud(points, labels, n_dropped, frame_id, stamp_ns)
 
 
-def _default_offsets(xyz_datatype: int, with_labels: bool, label_field: str, label_datatype: int) -> dict[str, int]:
+def _default_offsets(xyz_datatype: int, with_labels: bool, label_field: str) -> dict[str, int]:
     size = np.dtype(_NUMPY_CODES[xyz_datatype]).itemsize
     offsets = {"x": 0, "y": size, "z": 2 * size}
     if with_labels:
@@ -278,7 +278,7 @@ def encode_pointcloud2(points: np.ndarray, labels: np.ndarray | None = None, fra
     width = n // height
     names = list(XYZ) + ([label_field] if labels is not None else [])
     if offsets is None:
-        offsets = _default_offsets(xyz_datatype, labels is not None, label_field, label_datatype)
+        offsets = _default_offsets(xyz_datatype, labels is not None, label_field)
     if sorted(offsets) != sorted(names):
         raise ValueError(f"offsets must give exactly the fields {names}, got {sorted(offsets)}")
     fields = sorted((PointFieldData(nm, int(offsets[nm]), label_datatype if nm == label_field and labels is not None

@@ -203,8 +203,7 @@ def train(cfg: RunConfig, resume: bool = True) -> dict[str, Any]:
         if is_main:
             tmp = path.with_name(path.name + ".tmp")
             shutil.rmtree(tmp, ignore_errors=True)
-            eval_model.load_state_dict(model.state_dict())
-            ema.copy_to(eval_model)
+            ema.copy_to(eval_model)  # every key of the state dict: the EMA holds buffers too
             meta = {**base_meta, "steps": step, "samples_seen": samples_seen, "epochs": samples_seen / len(train_ds),
                     "wall_time_s": round(wall_before + time.perf_counter() - t_start, 1),
                     "final_losses": {"train": last.get("loss"), **val}, "created_unix": int(time.time())}
