@@ -205,3 +205,25 @@ def test_bad_config_and_urdf():
 def test_cuda_matches_cpu(robot):
     q = home_configuration() + 0.3 * torch.randn(4, 10)
     torch.testing.assert_close(robot.surface_points(q.cuda(), 128).cpu(), robot.surface_points(q, 128), atol=1e-5, rtol=0)
+
+
+def test_self_collision_hinge_matches_the_dense_pair_hinge(robot):
+    folded = home_configuration(torch.float64)
+    folded[3:] = torch.tensor([0.0, 2.2, 0.0, 2.5, 0.0, 2.0, 0.0], dtype=torch.float64)
+    q = (torch.linspace(0, 1, 6, dtype=torch.float64)[:, None] * (folded - home_configuration(torch.float64))
+         + home_configuration(torch.float64)).reshape(2, 3, 10).requires_grad_(True)
+    margin = 0.02
+    dense = torch.relu(margin - robot.self_collision_pair_distances(q)).square().sum(-1)
+    (dense_grad,) = torch.autograd.grad(dense.sum(), q)
+    cost, nearest = robot.self_collision_hinge(q, margin)
+    (grad,) = torch.autograd.grad(cost.sum(), q)
+    assert cost.shape == nearest.shape == (2, 3) and (cost > 0).any() and (cost == 0).any()
+    torch.testing.assert_close(cost, dense, atol=1e-12, rtol=1e-9)
+    torch.testing.assert_close(grad, dense_grad, atol=1e-10, rtol=1e-7)
+    torch.testing.assert_close(nearest, robot.self_collision_distance(q).detach())
+    free, _ = robot.self_collision_hinge(home_configuration(torch.float64)[None].requires_grad_(True), margin)
+    assert free.item() == 0.0 and free.requires_grad  # no active pair: still part of the graph
+    far = q.detach().float().clone()
+    far[..., 0] += 20.0  # far from the base frame's origin: the float32 screen stays accurate
+    _, nearest32 = robot.self_collision_hinge(far, margin)
+    torch.testing.assert_close(nearest32, robot.self_collision_distance(far), atol=2e-5, rtol=0)

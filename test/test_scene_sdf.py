@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from m2diffuser_ros.scene import sdf as sdf_module
 from m2diffuser_ros.scene.crop import CropConfig
 from m2diffuser_ros.scene.sdf import SceneSDF, SDFConfig
 from m2diffuser_ros.scene.synthetic import Box, Sphere, sample_scene, union_sdf
@@ -164,6 +165,29 @@ def test_batch_shapes_dtypes_and_devices(scene):
     inside = torch.tensor(queries[:50], dtype=torch.float32)
     mixed = torch.cat([inside, torch.tensor([[9.0, 0.0, 0.5]])])
     torch.testing.assert_close(sdf.query(mixed)[:50], sdf.query(inside), atol=0, rtol=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_coefficient_table_matches_grid_sample_inside_and_outside(scene, dtype, monkeypatch):
+    _, sdf, queries, _ = scene
+    rng = np.random.default_rng(3)
+    points = np.concatenate([queries[:3000], rng.uniform(LOWER - 0.7, UPPER + 0.7, size=(3000, 3))])
+    points = torch.tensor(points, dtype=dtype)
+    table = sdf.to(dtype=dtype)
+    value, grad = table.query_with_gradient(points)
+    assert table._table is not None  # the fast path ran
+    monkeypatch.setattr(sdf_module, "TABLE_MAX_BYTES", 0)
+    reference = SceneSDF(table.values.clone(), table.origin, table.voxel_size)
+    ref_value, ref_grad = reference.query_with_gradient(points)
+    assert reference._table is None  # grid_sample + autograd
+    atol = 1e-5 if dtype == torch.float32 else 1e-10
+    torch.testing.assert_close(value, ref_value, atol=atol, rtol=0)
+    off_faces = (torch.remainder((points - table.origin) / table.voxel_size, 1.0) - 0.5).abs().amax(-1) < 0.49
+    torch.testing.assert_close(grad[off_faces], ref_grad[off_faces], atol=100 * atol, rtol=0)
+    with pytest.raises(RuntimeError):  # differentiable once: no silently-zero Hessian
+        p = points[:5].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(table.query(p).sum(), p, create_graph=True)
+        torch.autograd.grad(g.sum(), p)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

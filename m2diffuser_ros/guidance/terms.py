@@ -139,9 +139,8 @@ class SelfCollisionCost(WeightedTerm):
     name: str = "self_collision"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
-        d = kin.cached("self_pairs", lambda: kin.robot.self_collision_pair_distances(kin.q, poses=kin.poses))
-        cost = torch.relu(self.margin - d).square().sum((-1, -2))
-        return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
+        cost, nearest = kin.robot.self_collision_hinge(kin.q, self.margin, poses=kin.poses)  # (B, H) each
+        return TermValue(cost.sum(-1), {"min_distance_m": nearest.amin(-1)})
 
 
 @dataclass(frozen=True)

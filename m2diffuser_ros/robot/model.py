@@ -117,7 +117,7 @@ class RobotModel:
         lim = chain.get_joint_limits()
         self._limits = np.stack([np.asarray(lim[0]), np.asarray(lim[1])], -1)  # (10, 2)
         self._velocity_limits = np.asarray(chain.get_joint_velocity_limits()[1])
-        self._surface_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._surface_cache: dict = {}  # count -> (points, frames); ("on_base", count) -> mask
         self._tensor_cache: dict[tuple, torch.Tensor] = {}
 
     # ------------------------------------------------------------------ chains and caches
@@ -198,9 +198,15 @@ class RobotModel:
 
     def surface_points_on_base(self, count: int | None = None) -> np.ndarray:
         """(count,) bool: which surface points belong to the base body (they stand on the floor)."""
-        _, frames = self.local_surface_points(count)
-        base_body = self.rigid_bodies["base_link"]
-        return np.array([self.rigid_bodies[self.frame_names[f]] == base_body for f in frames])
+        count = count or self.config.surface_points
+        key = ("on_base", count)
+        if key not in self._surface_cache:
+            _, frames = self.local_surface_points(count)
+            base_body = self.rigid_bodies["base_link"]
+            on_base = np.array([self.rigid_bodies[self.frame_names[f]] == base_body for f in frames])
+            with self._lock:
+                self._surface_cache[key] = on_base
+        return self._surface_cache[key]
 
     # ------------------------------------------------------------------ gripper
     @cached_property
@@ -305,11 +311,54 @@ class RobotModel:
     def self_collision_pair_distances(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
         """Signed distance of every checked sphere pair: (..., 10) -> (..., P); negative = overlap."""
         c = self.sphere_centres(q, poses)
-        pairs = self._const("pairs", lambda: self.self_collision_pairs, c.new_zeros(0, dtype=torch.long))
+        index = c.new_zeros(0, dtype=torch.long)
+        first = self._const("pairs_first", lambda: np.ascontiguousarray(self.self_collision_pairs[:, 0]), index)
+        second = self._const("pairs_second", lambda: np.ascontiguousarray(self.self_collision_pairs[:, 1]), index)
         r = self._const("sphere_r", lambda: self._spheres[1], c)
-        diff = c[..., pairs[:, 0], :] - c[..., pairs[:, 1], :]
+        diff = c.index_select(-2, first) - c.index_select(-2, second)
         dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
-        return dist - r[pairs[:, 0]] - r[pairs[:, 1]]
+        return dist - r[first] - r[second]
+
+    def self_collision_hinge(self, q: torch.Tensor, margin: float, poses: torch.Tensor | None = None
+                             ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Σ relu(margin - d)² over the checked sphere pairs (...,) and the smallest pair distance (...,), detached.
+
+        Same value and gradient as the hinge of ``self_collision_pair_distances``, but only the pairs
+        closer than ``margin`` (usually a handful) enter autograd: a screen computes every pair
+        distance without a graph from the Gram matrix of the sphere centres (centred per
+        configuration, so float32 keeps µm accuracy at the margin), then the active pairs are
+        computed again exactly from their two frame poses.
+        """
+        poses = self.link_poses(q) if poses is None else poses
+        flat = poses.reshape(-1, *poses.shape[-3:])  # (L, F, 4, 4)
+        index = flat.new_zeros(0, dtype=torch.long)
+        first = self._const("pairs_first", lambda: np.ascontiguousarray(self.self_collision_pairs[:, 0]), index)
+        second = self._const("pairs_second", lambda: np.ascontiguousarray(self.self_collision_pairs[:, 1]), index)
+        local = self._const("sphere_c", lambda: self._spheres[0], poses)
+        frames = self._const("sphere_f", lambda: self._spheres[2], index)
+        radii = self._const("sphere_r", lambda: self._spheres[1], poses)
+        count = local.shape[0]
+        with torch.no_grad():
+            c = transform_points_per_frame(flat, local, frames)  # (L, S, 3)
+            c = c - c.mean(-2, keepdim=True)
+            norms = (c * c).sum(-1)
+            gram = torch.baddbmm(norms[:, :, None] + norms[:, None, :], c, c.transpose(1, 2), alpha=-2.0)
+            screen = gram.reshape(-1, count * count).index_select(1, first * count + second).clamp_min_(0.0).sqrt_()
+            screen -= radii[first] + radii[second]  # (L, P)
+        rows, active = torch.nonzero(screen < margin + 1e-4, as_tuple=True)
+        i, j = first[active], second[active]
+
+        def centre(sphere: torch.Tensor) -> torch.Tensor:
+            pose = flat[rows, frames[sphere]]  # (n, 4, 4)
+            return (pose[:, :3, :3] @ local[sphere, :, None])[..., 0] + pose[:, :3, 3]
+
+        diff = centre(i) - centre(j)
+        distance = torch.sqrt((diff * diff).sum(-1) + 1e-12) - radii[i] - radii[j]
+        screen[rows, active] = distance.detach()  # exact where it matters
+        hinge = torch.relu(margin - distance).square()
+        cost = flat.new_zeros(flat.shape[0]).index_add(0, rows, hinge) + 0.0 * flat[:, 0, 0, 0]  # keeps the graph
+        lead = poses.shape[:-3]
+        return cost.reshape(lead), screen.min(dim=-1).values.reshape(lead)
 
     def self_collision_distance(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
         """Smallest signed distance between non-adjacent link spheres: (..., 10) -> (...)."""
@@ -342,9 +391,8 @@ def build_exact_chain(urdf_text: str) -> pk.Chain:
 
 def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
     """Pose points given in their own frames: poses (..., F, 4, 4), local (N, 3), frames (N,) -> (..., N, 3)."""
-    R = poses[..., frames, :3, :3]  # (..., N, 3, 3)
-    t = poses[..., frames, :3, 3]
-    return (R @ local.unsqueeze(-1)).squeeze(-1) + t
+    posed = poses.index_select(-3, frames)  # (..., N, 4, 4); index_select is ~5x faster than fancy indexing
+    return (posed[..., :3, :3] @ local.unsqueeze(-1)).squeeze(-1) + posed[..., :3, 3]
 
 
 # Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning

@@ -41,6 +41,7 @@ from .crop import CropConfig
 from .labels import KNOWN_LABELS, SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT, check_task_segment
 
 _FLOATS = (torch.float32, torch.float64)
+TABLE_MAX_BYTES = 512 * 2**20  # above this, query with grid_sample instead of the coefficient table
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,58 @@ def _box_of(box, points: np.ndarray, padding: float) -> tuple[np.ndarray, np.nda
     return lower, upper
 
 
+def trilinear_table(values: torch.Tensor) -> torch.Tensor:
+    """((X-1)(Y-1)(Z-1), 8) polynomial coefficients of every cell's trilinear interpolant of values (X, Y, Z).
+
+    Row order is C order over cells (i, j, k); columns a0..a7 multiply 1, x, y, z, xy, xz, yz, xyz.
+    """
+    v = values
+    c000, c100, c010, c001 = v[:-1, :-1, :-1], v[1:, :-1, :-1], v[:-1, 1:, :-1], v[:-1, :-1, 1:]
+    c110, c101, c011, c111 = v[1:, 1:, :-1], v[1:, :-1, 1:], v[:-1, 1:, 1:], v[1:, 1:, 1:]
+    coefficients = (c000, c100 - c000, c010 - c000, c001 - c000, c110 - c100 - c010 + c000,
+                    c101 - c100 - c001 + c000, c011 - c010 - c001 + c000,
+                    c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000)
+    return torch.stack(coefficients, -1).reshape(-1, 8).contiguous()
+
+
+class _TableQuery(torch.autograd.Function):
+    """Distance (N,) at points (N, 3) from a coefficient table; the gradient comes out of the forward pass."""
+
+    @staticmethod
+    def forward(ctx, points, table, offset, inv_voxel, last, strides, voxel_size):
+        u = torch.add(offset, points, alpha=inv_voxel)  # voxel units: cell corners at integers
+        clamped = torch.clamp(u, torch.zeros_like(last), last)
+        cell = torch.minimum(clamped.floor(), last - 1)
+        x, y, z = (clamped - cell).t().contiguous()
+        index = (cell @ strides).to(torch.int64)  # exact: strides keep cell numbers below 2**24 (float32)
+        a0, a1, a2, a3, a4, a5, a6, a7 = table.index_select(0, index).unbind(-1)
+        gradient = points.new_empty(points.shape)
+        gx, gy, gz = gradient.unbind(-1)
+        yz = y * z
+        torch.addcmul(torch.addcmul(torch.addcmul(a1, a4, y), a5, z), a7, yz, out=gx)
+        torch.addcmul(torch.addcmul(torch.addcmul(a2, a4, x), a6, z), a7, x * z, out=gy)
+        torch.addcmul(torch.addcmul(torch.addcmul(a3, a5, x), a6, y), a7, x * y, out=gz)
+        value = torch.addcmul(torch.addcmul(torch.addcmul(torch.addcmul(a0, a2, y), a3, z), a6, yz), x, gx)
+        gradient.mul_(inv_voxel)
+        # outside the box of voxel centres: add the distance to the box (skipped on the CPU when no point
+        # is outside; checking would cost a device sync on CUDA)
+        if points.device.type != "cpu" or bool(u.min() < 0) or bool((u - last).max() > 0):
+            outside = u - clamped  # nonzero only on the axes where a point leaves the box
+            square = outside.square()
+            gap = (square[:, 0] + square[:, 1] + square[:, 2]).sqrt_()
+            value = value + gap * voxel_size
+            # the value at the clamped point does not change along clamped axes: only the gap's gradient there
+            gradient.masked_fill_(outside != 0, 0.0).add_(outside / gap.clamp_min(1e-30)[:, None])
+        ctx.save_for_backward(gradient)
+        return value
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad_value):
+        (gradient,) = ctx.saved_tensors
+        return grad_value[:, None] * gradient, None, None, None, None, None, None
+
+
 class SceneSDF:
     """Signed distance grid ``values`` (X, Y, Z) with voxel-centre ``origin`` (3,) and ``voxel_size``.
 
@@ -201,6 +254,7 @@ class SceneSDF:
         self._upper = origin + (torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1) * voxel_size
         self._scale = 2.0 / (self._upper - self.origin)
         self._offset = -self.origin * self._scale - 1.0
+        self._table: torch.Tensor | None = None  # built on the first query (trilinear_table)
         self._copies: dict[tuple[torch.device, torch.dtype], SceneSDF] = {}
 
     # --- construction -------------------------------------------------------------------------
@@ -326,6 +380,10 @@ class SceneSDF:
         flat = points.reshape(-1, 3)
         if flat.shape[0] == 0:
             return points.new_zeros(points.shape[:-1])
+        table = sdf._coefficient_table()
+        if table is not None:
+            return _TableQuery.apply(flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last,
+                                     sdf._strides, sdf.voxel_size).view(points.shape[:-1])
         coords = torch.addcmul(sdf._offset, flat, sdf._scale)  # grid_sample's [-1, 1] coordinates
         value = F.grid_sample(sdf._grid, coords.view(1, -1, 1, 1, 3), mode="bilinear", padding_mode="border",
                               align_corners=True).view(-1)
@@ -334,6 +392,22 @@ class SceneSDF:
         if flat.device.type != "cpu" or not bool(((flat >= sdf.origin) & (flat <= sdf._upper)).all()):
             value = value + torch.linalg.vector_norm(flat - flat.clamp(sdf.origin, sdf._upper), dim=-1)
         return value.view(points.shape[:-1])
+
+    def _coefficient_table(self) -> torch.Tensor | None:
+        """The (cells, 8) table, built once; None when it would pass TABLE_MAX_BYTES."""
+        if self._table is None:
+            shape = self.shape
+            cells = (shape[0] - 1) * (shape[1] - 1) * (shape[2] - 1)
+            if cells * 8 * self._grid.element_size() > TABLE_MAX_BYTES:
+                return None
+            if self.dtype == torch.float32 and cells >= 2**24:
+                return None  # cell numbers computed in float32 would not be exact
+            self._table = trilinear_table(self.values)
+            self._last = torch.tensor(shape, dtype=self.dtype, device=self.device) - 1
+            self._strides = torch.tensor([(shape[1] - 1) * (shape[2] - 1), shape[2] - 1, 1], dtype=self.dtype,
+                                         device=self.device)
+            self._table_offset = -self.origin / self.voxel_size
+        return self._table
 
     def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(distance (...), gradient (..., 3)) at points (..., 3), detached from any outer graph."""
