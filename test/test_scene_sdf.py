@@ -176,6 +176,8 @@ def test_coefficient_table_matches_grid_sample_inside_and_outside(scene, dtype, 
     table = sdf.to(dtype=dtype)
     value, grad = table.query_with_gradient(points)
     assert table._table is not None  # the fast path ran
+    with torch.no_grad():  # the value-only path
+        torch.testing.assert_close(table.query(points), value, atol=0, rtol=0)
     monkeypatch.setattr(sdf_module, "TABLE_MAX_BYTES", 0)
     reference = SceneSDF(table.values.clone(), table.origin, table.voxel_size)
     ref_value, ref_grad = reference.query_with_gradient(points)

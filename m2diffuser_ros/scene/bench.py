@@ -50,6 +50,10 @@ def run(args) -> dict:
     sdf = SceneSDF.from_points(obstacles, SDFConfig(voxel_size=0.04), box=crop)
 
     query = {}
+    fresh = SceneSDF(sdf.values.clone(), sdf.origin, sdf.voxel_size)  # a grid without its query table
+    start = time.perf_counter()
+    fresh.query(torch.zeros(1, 3))  # builds the coefficient table (from_points does it as part of the build)
+    table_build_ms = round((time.perf_counter() - start) * 1e3, 3)
     gen = torch.Generator().manual_seed(0)
     base = torch.rand(100_000, 3, generator=gen, dtype=torch.float64) * torch.tensor([6.4, 6.4, 2.2], dtype=torch.float64)
     base -= torch.tensor([3.2, 3.2, 0.1], dtype=torch.float64)
@@ -82,6 +86,8 @@ def run(args) -> dict:
         "query_points": 100_000,
         "median_query_grad_float32_ms": query[torch.float32],
         "median_query_grad_float64_ms": query[torch.float64],
+        "query_table_build_ms": table_build_ms,
+        "query_table_mb": round(fresh._coefficient_table().numel() * 4 / 2**20, 1),
         "target_decode_ms": 15.0,
         "target_crop_plus_sample_ms": 30.0,
         "target_sdf_build_4cm_ms": 300.0,

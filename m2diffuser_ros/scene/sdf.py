@@ -21,9 +21,18 @@ How the sign is decided (a scan only sees surfaces):
 
 Grid convention: ``values[i, j, k]`` is the distance at ``origin + (i, j, k) * voxel_size`` (the
 voxel centre, as trimesh's VoxelGrid ``transform`` defines ``origin``). ``query`` interpolates
-trilinearly with ``grid_sample`` (autograd gives the gradient); outside the box of voxel centres it
-returns the value at the nearest box point plus the distance to the box, so values are continuous,
-grow away from the box and never come from padding.
+trilinearly; outside the box of voxel centres it returns the value at the nearest box point plus the
+distance to the box, so values are continuous, grow away from the box and never come from padding.
+
+How the query is computed: each grid cell's trilinear interpolant is stored once as its 8 polynomial
+coefficients (a0 + a1 x + a2 y + a3 z + a4 xy + a5 xz + a6 yz + a7 xyz, with x, y, z in [0, 1] within
+the cell), a (cells, 8) table built with the grid (``from_points`` / ``from_occupancy``; on the first
+query for grids made otherwise). A query is one contiguous row gather per point plus a few vector
+operations that give the value and its exact gradient together, so the backward pass is one multiply
+(about 2x faster than ``grid_sample`` forward + backward on a CPU core); without autograd the gradient
+is skipped. The table holds 8 values per cell (33 MB for the default box at 4 cm in float32); grids
+whose table would pass ``TABLE_MAX_BYTES`` use ``grid_sample`` + autograd instead (same values). The
+query is differentiable once (its gradient is piecewise constant per cell and has no second derivative).
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ from .crop import CropConfig
 from .labels import KNOWN_LABELS, SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT, check_task_segment
 
 _FLOATS = (torch.float32, torch.float64)
-TABLE_MAX_BYTES = 512 * 2**20  # above this, query with grid_sample instead of the coefficient table
+TABLE_MAX_BYTES = 128 * 2**20  # above this (e.g. the 6 x 6 x 2 m box at 2 cm: 283 MB), query with grid_sample
 
 
 @dataclass(frozen=True)
@@ -190,34 +199,52 @@ def trilinear_table(values: torch.Tensor) -> torch.Tensor:
     return torch.stack(coefficients, -1).reshape(-1, 8).contiguous()
 
 
+def table_query(points: torch.Tensor, table: torch.Tensor, offset: torch.Tensor, inv_voxel: float, last: torch.Tensor,
+                strides: torch.Tensor, voxel_size: float, with_gradient: bool = True
+                ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Distance (N,) and, if asked, its gradient (N, 3) at points (N, 3) from a ``trilinear_table``.
+
+    offset: -origin / voxel_size (3,); last: shape - 1 (3,); strides: cell-number strides (3,) in
+    the points' dtype. Outside the box of voxel centres: the value at the nearest box point plus the
+    distance to the box (skipped on the CPU when no point is outside; checking would cost a device
+    sync on CUDA).
+    """
+    u = torch.add(offset, points, alpha=inv_voxel)  # voxel units: cell corners at integers
+    clamped = torch.clamp(u, torch.zeros_like(last), last)
+    cell = torch.minimum(clamped.floor(), last - 1)
+    x, y, z = (clamped - cell).t().contiguous()
+    index = (cell @ strides).to(torch.int64)  # exact: strides keep cell numbers below 2**24 (float32)
+    a0, a1, a2, a3, a4, a5, a6, a7 = table.index_select(0, index).unbind(-1)
+    yz = y * z
+    gradient = None
+    if with_gradient:
+        gradient = points.new_empty(points.shape)
+        gx, gy, gz = gradient.unbind(-1)
+        torch.addcmul(torch.addcmul(torch.addcmul(a2, a4, x), a6, z), a7, x * z, out=gy)
+        torch.addcmul(torch.addcmul(torch.addcmul(a3, a5, x), a6, y), a7, x * y, out=gz)
+    else:
+        gx = points.new_empty(points.shape[0])
+    torch.addcmul(torch.addcmul(torch.addcmul(a1, a4, y), a5, z), a7, yz, out=gx)
+    value = torch.addcmul(torch.addcmul(torch.addcmul(torch.addcmul(a0, a2, y), a3, z), a6, yz), x, gx)
+    if gradient is not None:
+        gradient.mul_(inv_voxel)
+    if points.device.type != "cpu" or bool(u.min() < 0) or bool((u - last).max() > 0):
+        outside = u - clamped  # nonzero only on the axes where a point leaves the box
+        square = outside.square()
+        gap = (square[:, 0] + square[:, 1] + square[:, 2]).sqrt_()
+        value = value + gap * voxel_size
+        if gradient is not None:
+            # the value at the clamped point does not change along clamped axes: only the gap's gradient there
+            gradient.masked_fill_(outside != 0, 0.0).add_(outside / gap.clamp_min(1e-30)[:, None])
+    return value, gradient
+
+
 class _TableQuery(torch.autograd.Function):
     """Distance (N,) at points (N, 3) from a coefficient table; the gradient comes out of the forward pass."""
 
     @staticmethod
     def forward(ctx, points, table, offset, inv_voxel, last, strides, voxel_size):
-        u = torch.add(offset, points, alpha=inv_voxel)  # voxel units: cell corners at integers
-        clamped = torch.clamp(u, torch.zeros_like(last), last)
-        cell = torch.minimum(clamped.floor(), last - 1)
-        x, y, z = (clamped - cell).t().contiguous()
-        index = (cell @ strides).to(torch.int64)  # exact: strides keep cell numbers below 2**24 (float32)
-        a0, a1, a2, a3, a4, a5, a6, a7 = table.index_select(0, index).unbind(-1)
-        gradient = points.new_empty(points.shape)
-        gx, gy, gz = gradient.unbind(-1)
-        yz = y * z
-        torch.addcmul(torch.addcmul(torch.addcmul(a1, a4, y), a5, z), a7, yz, out=gx)
-        torch.addcmul(torch.addcmul(torch.addcmul(a2, a4, x), a6, z), a7, x * z, out=gy)
-        torch.addcmul(torch.addcmul(torch.addcmul(a3, a5, x), a6, y), a7, x * y, out=gz)
-        value = torch.addcmul(torch.addcmul(torch.addcmul(torch.addcmul(a0, a2, y), a3, z), a6, yz), x, gx)
-        gradient.mul_(inv_voxel)
-        # outside the box of voxel centres: add the distance to the box (skipped on the CPU when no point
-        # is outside; checking would cost a device sync on CUDA)
-        if points.device.type != "cpu" or bool(u.min() < 0) or bool((u - last).max() > 0):
-            outside = u - clamped  # nonzero only on the axes where a point leaves the box
-            square = outside.square()
-            gap = (square[:, 0] + square[:, 1] + square[:, 2]).sqrt_()
-            value = value + gap * voxel_size
-            # the value at the clamped point does not change along clamped axes: only the gap's gradient there
-            gradient.masked_fill_(outside != 0, 0.0).add_(outside / gap.clamp_min(1e-30)[:, None])
+        value, gradient = table_query(points, table, offset, inv_voxel, last, strides, voxel_size)
         ctx.save_for_backward(gradient)
         return value
 
@@ -285,7 +312,7 @@ class SceneSDF:
             distance = np.full(shape, np.linalg.norm((np.asarray(shape) - 1) * config.voxel_size), np.float32)
         values = np.where(inside, -distance, distance) - np.float32(config.surface_offset)
         stats = {"surface_voxels": int(surface.sum()), "inside_voxels": int(inside.sum()), "points": int(points.shape[0])}
-        return cls(torch.from_numpy(values), origin, config.voxel_size, (time.perf_counter() - start) * 1e3, stats)
+        return cls(torch.from_numpy(values), origin, config.voxel_size, stats=stats)._prepared(start)
 
     @classmethod
     def from_occupancy(cls, occupancy: np.ndarray, origin, voxel_size: float, fill_closed_volumes: bool = False,
@@ -312,7 +339,13 @@ class SceneSDF:
         inside = distance_to_voxels(~occupancy, voxel_size) - half if not occupancy.all() else np.full(occupancy.shape, diagonal)
         values = np.where(occupancy, -inside, outside)
         stats = {"occupied_voxels": int(occupancy.sum())}
-        return cls(torch.from_numpy(values), origin, voxel_size, (time.perf_counter() - start) * 1e3, stats)
+        return cls(torch.from_numpy(values), origin, voxel_size, stats=stats)._prepared(start)
+
+    def _prepared(self, start: float) -> SceneSDF:
+        """Build the query table now (part of the build, not of the first plan) and record build_ms since start."""
+        self._coefficient_table()
+        self.build_ms = (time.perf_counter() - start) * 1e3
+        return self
 
     # --- properties ---------------------------------------------------------------------------
     @property
@@ -382,8 +415,10 @@ class SceneSDF:
             return points.new_zeros(points.shape[:-1])
         table = sdf._coefficient_table()
         if table is not None:
-            return _TableQuery.apply(flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last,
-                                     sdf._strides, sdf.voxel_size).view(points.shape[:-1])
+            args = (flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last, sdf._strides, sdf.voxel_size)
+            if torch.is_grad_enabled() and flat.requires_grad:
+                return _TableQuery.apply(*args).view(points.shape[:-1])
+            return table_query(*args, with_gradient=False)[0].view(points.shape[:-1])
         coords = torch.addcmul(sdf._offset, flat, sdf._scale)  # grid_sample's [-1, 1] coordinates
         value = F.grid_sample(sdf._grid, coords.view(1, -1, 1, 1, 3), mode="bilinear", padding_mode="border",
                               align_corners=True).view(-1)
