@@ -43,6 +43,7 @@ validity:
   goal_orientation_deg: 20.0
   grasp_position_m: 0.03
   grasp_orientation_deg: 20.0
+  grasp_finger_depth_m: 0.005  # scanned target points may reach this deep into the open fingers / palm
   place_min_overlap: 0.5
   place_max_tilt_deg: 15.0
 langevin:

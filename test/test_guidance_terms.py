@@ -108,6 +108,15 @@ def test_collision_cost(robot, q_home):
     kin = TrajectoryKinematics.compute(robot, contact_last, 64)
     assert term(kin, tiny, grasp).value.item() == 0.0
     assert term(kin, tiny, task).value.item() > 0.0
+    # with a contact field (the scene without the target) the grasp's last waypoint is checked against it
+    support = SphereSDF(body[:3].tolist(), 0.04)
+    with_contact = SimpleNamespace(sdf=FAR.sdf, contact_field=lambda: support)
+    assert term(kin, with_contact, grasp).value.item() > 0.0
+    free_contact = SimpleNamespace(sdf=tiny.sdf, contact_field=lambda: FAR.sdf)
+    assert term(kin, free_contact, grasp).value.item() == 0.0
+    fd_check(term, robot, contact_last, with_contact, grasp)
+    single = TrajectoryKinematics.compute(robot, contact_last[:, -1:], 64)  # the polish's end stage
+    assert term(single, with_contact, grasp).value.item() > 0.0 and term(single, tiny, grasp).value.item() == 0.0
 
 
 def test_smoothness_cost(robot, q_home):

@@ -124,3 +124,22 @@ def test_bad_inputs_raise(planner, goal, free_observation):
         planner.plan(goal, wrong, q0)
     with pytest.raises(ValueError, match="needs a diffusion model"):
         MotionPlanner(None, config=PlannerConfig(method="guided"))
+
+
+def test_grasp_last_waypoint_is_checked_against_the_contact_field(planner, free_observation):
+    from m2diffuser_ros.planner.validity import check_candidates
+    from m2diffuser_ros.tasks import GraspTask
+
+    robot, q = planner.robot, home_configuration(torch.float64)
+    tcp = robot.tcp_pose(q)
+    task = GraspTask("box", np.zeros((8, 3)) + tcp[:3, 3].numpy(), tcp[None].numpy())
+    start = q + torch.tensor([-0.6, 0, 0, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float64)
+    traj = (start + torch.linspace(0, 1, 50, dtype=torch.float64)[:, None] * (q - start))[None].float()
+    centre = torch.as_tensor(tcp[:3, 3], dtype=torch.float32)
+    support = SimpleNamespace(query=lambda p: (p - centre.to(p)).norm(dim=-1) - 0.05)  # under the gripper
+    config = replace(planner.config.validity, surface_points=256)
+    without = check_candidates(robot, traj, free_observation, task, config)[0]
+    assert "collision" not in without.reason()  # no contact field: the last waypoint may touch anything
+    observed = SimpleNamespace(**vars(free_observation), contact_field=lambda: support)
+    report = check_candidates(robot, traj, observed, task, config)[0]
+    assert not report.valid and "scene collision" in report.reason() and "waypoint 49" in report.reason()

@@ -59,8 +59,22 @@ def test_observation_contents(grasp):
     # the task points are the object: about 10 cm around its base-frame centre
     object_base = DEMO_POSE.world_to_base(np.array([[2.25, 1.05, 0.85]]))[0]
     assert np.abs(obs.model_points[4096:] - object_base).max() < 0.11
-    assert set(obs.timings_ms) == {"crop_ms", "sample_ms", "sdf_ms"}
+    assert set(obs.timings_ms) == {"crop_ms", "sample_ms", "sdf_ms", "contact_sdf_ms"}
     assert "task segment 1 (object)" in obs.summary()
+
+
+def test_grasping_contact_field_keeps_the_support_and_drops_the_target(grasp, scan):
+    centre = torch.from_numpy(DEMO_POSE.world_to_base(np.array([[2.25, 1.05, 0.85]])))  # inside the object
+    table = torch.from_numpy(DEMO_POSE.world_to_base(np.array([[2.25, 1.05, 0.745]])))  # the table top below it
+    contact, field = grasp.contact_sdf, grasp.contact_field()
+    assert grasp.sdf.query(centre).item() < 0.03 and contact.query(centre).item() > 0.06
+    assert abs(contact.query(table).item()) < 0.03 and field.query(table).item() == contact.query(table).item()
+    far = torch.tensor([[0.0, 0.0, 0.5]], dtype=torch.float64)  # outside the contact box: the scene SDF
+    assert field.query(far).item() == grasp.sdf.query(far).item()
+    assert (contact.upper - contact.lower).max().item() < 1.3 and contact.lower[2].item() < 0.05
+    points, labels = scan
+    placement = build_observation(points, labels, DEMO_POSE, SEGMENT_PLACEMENT, cloud_frame_id="world")
+    assert placement.contact_sdf is None and placement.contact_field() is None
 
 
 def test_sdf_is_in_the_base_frame(grasp):

@@ -15,13 +15,12 @@ robot-centric (H, 10) numpy arrays in the joint order of kinematics.md, waypoint
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import numpy as np
 import torch
 
 from ..planner.task_error import goal_errors, grasp_errors, place_errors, rotation_angle_deg
-from ..robot.model import GRIPPER_LINKS, TCP_FRAME, RobotModel
+from ..robot.model import RobotModel, gripper_boxes
 from ..tasks import GoalTask, GraspTask, PlaceTask
 from .collision import CollisionModel
 from .config import MetricsConfig, SparcConfig
@@ -150,32 +149,6 @@ def resample_path(cumulative: np.ndarray, samples: int) -> list[float]:
 
 
 # ------------------------------------------------------------------------------- task checks
-@lru_cache(maxsize=4)
-def gripper_boxes(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gripper boxes in the TCP frame at the zero configuration (fingers fully open):
-    centres (K, 3), half sizes (K, 3) (axis-aligned with the TCP frame), and the closing region's
-    (centre (3,), half size (3,)) stacked as the last row: between the fingers' inner faces, over
-    the fingers' length and width."""
-    zero = torch.zeros(10, dtype=torch.float64)
-    poses = robot.link_poses(zero).numpy()
-    tcp_inv = np.linalg.inv(poses[robot.frame_index(TCP_FRAME)])
-    centres, halves, fingers = [], [], []
-    for prim in robot.primitives:
-        if prim.link in GRIPPER_LINKS and prim.kind == "box":
-            T = tcp_inv @ poses[robot.frame_index(prim.link)] @ prim.transform
-            half = np.abs(T[:3, :3]) @ (np.asarray(prim.size) / 2.0)
-            centres.append(T[:3, 3])
-            halves.append(half)
-            if prim.link != "tool_flange":
-                fingers.append((T[:3, 3], half))
-    if len(fingers) != 2:
-        raise ValueError(f"expected two finger boxes on {GRIPPER_LINKS}, found {len(fingers)}")
-    (c1, h1), (c2, h2) = fingers
-    inner = min(abs(c1[1]) - h1[1], abs(c2[1]) - h2[1])
-    region = (np.array([0.0, 0.0, c1[2]]), np.array([min(h1[0], h2[0]), inner, h1[2]]))
-    return np.stack(centres), np.stack(halves), np.stack(region)
-
-
 def _in_boxes(points_tcp: np.ndarray, centres: np.ndarray, halves: np.ndarray, shrink: float = 0.0) -> np.ndarray:
     """(K, N) whether points (N, 3) lie inside boxes shrunk by ``shrink``."""
     return (np.abs(points_tcp[None] - centres[:, None]) <= (halves[:, None] - shrink)).all(-1)

@@ -12,12 +12,11 @@ import torch
 
 from ..data.grasps import ObjectSDF
 from ..robot import RobotModel
+from ..robot.model import gripper_boxes
 
 
 def closing_region(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """Centre (3,) and half size (3,) of the region between the open fingers (TCP frame)."""
-    from ..eval.metrics import gripper_boxes
-
     region = gripper_boxes(robot)[2]
     return region[0], region[1]
 

@@ -57,6 +57,17 @@ def scene_distance(sdf, points: torch.Tensor, robot, floor_height: float | None)
     return torch.minimum(d, floor)
 
 
+def gripper_box_distance(robot, tcp: torch.Tensor, points) -> torch.Tensor:
+    """Signed box distance (B, K, N) of points (N, 3) to the open gripper's K finger / palm boxes at
+    TCP poses (B, 4, 4): negative inside (minus the depth to the nearest face), positive outside
+    (the largest per-axis gap, a lower bound of the Euclidean distance)."""
+    pts = torch.as_tensor(points, dtype=tcp.dtype, device=tcp.device)
+    local = (pts[None] - tcp[:, None, :3, 3]) @ tcp[:, :3, :3]  # (B, N, 3) in the TCP frame
+    centres, halves = robot.gripper_box_tensors(tcp)
+    gap = (local[:, None] - centres[None, :, None]).abs() - halves[None, :, None]  # (B, K, N, 3)
+    return gap.amax(-1)
+
+
 def chamfer_squared(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Symmetric chamfer of Eq. 16-17 with squared distances, averaged per side: (B,N,3),(B|1,M,3) -> (B,)."""
     d = torch.cdist(a, b.expand(a.shape[0], -1, -1)).square()
@@ -67,7 +78,12 @@ def chamfer_squared(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 class CollisionCost(WeightedTerm):
     """Eq. 10-11 on the scene SDF at the robot surface points, summed over points and waypoints.
 
-    margin: ε_c (m). skip_last_for: task types whose last waypoint is allowed contact (grasping).
+    margin: ε_c (m). skip_last_for: task types whose last waypoint may touch the target (grasping):
+    that waypoint is checked against the observation's contact field (the scene without the target
+    object, ``SceneObservation.contact_field()``), or skipped when the observation has none; and
+    the target's points (``task.object_points``) must stay ``target_margin`` outside the open
+    gripper's finger and palm boxes there (the fingers close around the object, not through it;
+    None: not checked).
     floor_height: the crop removes the floor from the scan, so the floor plane z = floor_height of
     the base frame is added as an obstacle for every point off the base body (None: no floor).
     """
@@ -75,16 +91,26 @@ class CollisionCost(WeightedTerm):
     margin: float = 0.03
     skip_last_for: tuple[int, ...] = (int(TaskType.GRASP),)
     floor_height: float | None = 0.0
+    target_margin: float | None = 0.005
     name: str = "collision"
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
         pts = kin.surface
+        contact = None
         if int(task.type) in self.skip_last_for:
-            pts = pts[:, :-1]
-        if pts.shape[1] == 0:  # a single waypoint that is allowed contact
+            contact = getattr(observation, "contact_field", lambda: None)()
+            pts, last = pts[:, :-1], pts[:, -1:]
+        if pts.shape[1] == 0 and contact is None:  # a single waypoint that is allowed contact
             zero = kin.q.new_zeros(kin.q.shape[0])
             return TermValue(zero, {"min_distance_m": torch.full_like(zero, float("inf"))})
         d = scene_distance(observation.sdf, pts, kin.robot, self.floor_height)  # (B, H', N)
+        if contact is not None:
+            d = torch.cat([d, scene_distance(contact, last, kin.robot, self.floor_height)], 1)
+        if isinstance(task, GraspTask) and int(task.type) in self.skip_last_for and self.target_margin is not None:
+            inside = gripper_box_distance(kin.robot, kin.final_tcp, task.object_points)  # (B, K, N)
+            clearance = chomp_hinge(inside, self.target_margin).sum((-1, -2))
+            cost = chomp_hinge(d, self.margin).sum((-1, -2)) + clearance
+            return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
         cost = chomp_hinge(d, self.margin).sum((-1, -2))
         return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
 

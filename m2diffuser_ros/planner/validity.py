@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..guidance.terms import scene_distance
+from ..guidance.terms import gripper_box_distance, scene_distance
 from ..robot import JOINT_NAMES, RobotModel
 from ..tasks import GoalTask, GraspTask, PlaceTask
 from .task_error import task_errors
@@ -22,7 +22,9 @@ class ValidityConfig:
     """Thresholds. collision_tolerance: penetration depth (m) tolerated at the dense surface points
     (scan SDFs are accurate to about one voxel; negative: a clearance required instead); surface_points: dense robot points per waypoint;
     floor_height: the floor plane (base frame) that points off the base body must stay above.
-    Goal: 4 cm / 20° (the paper). Grasp: distance to the nearest candidate grasp. Place: overlap ratio
+    Goal: 4 cm / 20° (the paper). Grasp: distance to the nearest candidate grasp, and no point of the
+    target (task.object_points, scanned) deeper than grasp_finger_depth_m in the open gripper's
+    finger and palm boxes (the fingers must close around the object). Place: overlap ratio
     of the object's footprint with the target area, a band for the object's height above it and
     place_max_tilt_deg: the largest tilt of the object's up axis (it would topple beyond it)."""
 
@@ -36,6 +38,7 @@ class ValidityConfig:
     goal_orientation_deg: float = 20.0
     grasp_position_m: float = 0.03
     grasp_orientation_deg: float = 20.0
+    grasp_finger_depth_m: float = 0.005
     place_min_overlap: float = 0.5
     place_height_band_m: tuple[float, float] = (-0.02, 0.05)
     place_max_tilt_deg: float = 15.0
@@ -48,7 +51,8 @@ class ValidityConfig:
 # Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
 OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "self_collision_tolerance": 100.0, "limit_tolerance": 100.0,
                    "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
-                   "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "place_min_overlap": 0.0,
+                   "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "grasp_finger_depth_m": 100.0,
+                   "place_min_overlap": 0.0,
                    "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
 
 
@@ -93,13 +97,21 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
     with torch.no_grad():
         poses = robot.link_poses(q)
         pts = robot.surface_points(q, config.surface_points, poses=poses)
-        depth = scene_distance(observation.sdf, pts, robot, config.floor_height).min(-1).values.cpu().numpy()  # (B, H)
+        depth = scene_distance(observation.sdf, pts, robot, config.floor_height).min(-1).values  # (B, H)
+        contact = getattr(observation, "contact_field", lambda: None)() if isinstance(task, GraspTask) else None
+        if contact is not None:  # the grasp's last waypoint may touch the target, not the rest of the scene
+            depth[:, -1] = scene_distance(contact, pts[:, -1], robot, config.floor_height).min(-1).values
+        depth = depth.cpu().numpy()
         self_d = robot.self_collision_distance(q, poses=poses).cpu().numpy()
-        tcp = robot.tcp_pose(q[:, -1]).double().cpu().numpy()
+        tcp_t = robot.tcp_pose(q[:, -1])
+        tcp = tcp_t.double().cpu().numpy()
+        finger_depth = None
+        if isinstance(task, GraspTask):  # (B,) deepest target point inside the gripper boxes (m)
+            finger_depth = (-gripper_box_distance(robot, tcp_t, task.object_points)).amax((-1, -2)).cpu().numpy()
         lim = robot.joint_limits(torch.float64).numpy()
         steps = robot.step_limits(torch.float64).numpy() * config.step_limit_factor
     qn = q.detach().double().cpu().numpy()
-    contact_last = isinstance(task, GraspTask)
+    contact_last = isinstance(task, GraspTask) and contact is None  # no contact field: skip the last waypoint
     errors = task_errors(tcp, task)
     reports = []
     for b in range(q.shape[0]):
@@ -127,6 +139,8 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
             h, j = np.unravel_index(np.argmax(step_over), step_over.shape)
             v.append(Violation("step_limits", int(h) + 1, float(step_over.max()), f"{JOINT_NAMES[j]} step exceeds its limit by {step_over.max():.3f} at waypoint {h + 1}"))
         err = {k: float(val[b]) for k, val in errors.items() if k != "candidate"}
+        if finger_depth is not None:
+            err["finger_depth_m"] = float(finger_depth[b])
         v.extend(_task_violations(err, task, config))
         reports.append(CandidateReport(b, v, err))
     return reports
@@ -144,6 +158,10 @@ def _task_violations(err: dict[str, float], task, cfg: ValidityConfig) -> list[V
         if err["orientation_error_deg"] > ang_lim:
             out.append(Violation(f"{label}_orientation", -1, err["orientation_error_deg"],
                                  f"{label} orientation error {err['orientation_error_deg']:.1f}° > {ang_lim:.0f}°"))
+        if err.get("finger_depth_m", -1.0) > cfg.grasp_finger_depth_m:
+            out.append(Violation("grasp_fingers", -1, err["finger_depth_m"],
+                                 f"target points {err['finger_depth_m'] * 100:.1f} cm inside the open gripper's fingers or palm "
+                                 f"(at most {cfg.grasp_finger_depth_m * 100:.1f} cm)"))
     elif isinstance(task, PlaceTask):
         if err["overlap_ratio"] < cfg.place_min_overlap:
             out.append(Violation("place_overlap", -1, err["overlap_ratio"],

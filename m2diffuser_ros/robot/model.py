@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -319,6 +319,12 @@ class RobotModel:
         dist = torch.sqrt((diff * diff).sum(-1) + 1e-12)
         return dist - r[first] - r[second]
 
+    def gripper_box_tensors(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Finger and palm boxes of the open gripper in the TCP frame: centres (K, 3), half sizes (K, 3)."""
+        centres = self._const("gripper_box_c", lambda: gripper_boxes(self)[0], like)
+        halves = self._const("gripper_box_h", lambda: gripper_boxes(self)[1], like)
+        return centres, halves
+
     def self_collision_hinge(self, q: torch.Tensor, margin: float, poses: torch.Tensor | None = None
                              ) -> tuple[torch.Tensor, torch.Tensor]:
         """Σ relu(margin - d)² over the checked sphere pairs (...,) and the smallest pair distance (...,), detached.
@@ -363,6 +369,32 @@ class RobotModel:
     def self_collision_distance(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
         """Smallest signed distance between non-adjacent link spheres: (..., 10) -> (...)."""
         return self.self_collision_pair_distances(q, poses).min(dim=-1).values
+
+
+@lru_cache(maxsize=4)
+def gripper_boxes(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gripper boxes in the TCP frame at the zero configuration (fingers fully open):
+    centres (K, 3), half sizes (K, 3) (axis-aligned with the TCP frame), and the closing region's
+    (centre (3,), half size (3,)) stacked as the last row: between the fingers' inner faces, over
+    the fingers' length and width."""
+    zero = torch.zeros(10, dtype=torch.float64)
+    poses = robot.link_poses(zero).numpy()
+    tcp_inv = np.linalg.inv(poses[robot.frame_index(TCP_FRAME)])
+    centres, halves, fingers = [], [], []
+    for prim in robot.primitives:
+        if prim.link in GRIPPER_LINKS and prim.kind == "box":
+            T = tcp_inv @ poses[robot.frame_index(prim.link)] @ prim.transform
+            half = np.abs(T[:3, :3]) @ (np.asarray(prim.size) / 2.0)
+            centres.append(T[:3, 3])
+            halves.append(half)
+            if prim.link != "tool_flange":
+                fingers.append((T[:3, 3], half))
+    if len(fingers) != 2:
+        raise ValueError(f"expected two finger boxes on {GRIPPER_LINKS}, found {len(fingers)}")
+    (c1, h1), (c2, h2) = fingers
+    inner = min(abs(c1[1]) - h1[1], abs(c2[1]) - h2[1])
+    region = (np.array([0.0, 0.0, c1[2]]), np.array([min(h1[0], h2[0]), inner, h1[2]]))
+    return np.stack(centres), np.stack(halves), np.stack(region)
 
 
 def build_exact_chain(urdf_text: str) -> pk.Chain:

@@ -17,11 +17,19 @@ import torch
 
 from ..config import config_dir, load_config
 from .crop import CropConfig, crop_to_base
-from .labels import NUM_SEGMENTS, SEGMENT_NAMES, check_labels, check_task_segment, class_counts
+from .labels import (
+    LABEL_OBJECT,
+    NUM_SEGMENTS,
+    SEGMENT_NAMES,
+    SEGMENT_OBJECT,
+    check_labels,
+    check_task_segment,
+    class_counts,
+)
 from .pointcloud import DecodedCloud, decode_pointcloud2
 from .pose import PlanarPose, planar_pose_from_message
 from .sampling import SamplingConfig, sample_model_input
-from .sdf import SceneSDF, SDFConfig
+from .sdf import PatchedSDF, SceneSDF, SDFConfig
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,8 @@ class SceneObservation:
     points (M, 3) float32 / labels (M,) int64: the cropped scan. model_points (S + T, 3) float32 and
     model_segments (S + T,) int64: the network input, first S = 4096 scene, last T = 512 task points.
     sdf: SceneSDF of the task's obstacle labels over the crop box. base_pose: world <- base.
+    contact_sdf: grasping only, the obstacles without the target object in a box around it (see
+    ``SDFConfig.contact_padding``; ``contact_field()`` patches it into ``sdf``), else None.
     """
 
     points: np.ndarray
@@ -93,6 +103,11 @@ class SceneObservation:
     obstacle_labels: tuple[int, ...]
     n_input_points: int
     timings_ms: dict[str, float] = field(default_factory=dict)
+    contact_sdf: SceneSDF | None = None
+
+    def contact_field(self) -> PatchedSDF | None:
+        """The field for the waypoint allowed to touch the target (``query`` like a SceneSDF), or None."""
+        return None if self.contact_sdf is None else PatchedSDF(self.sdf, self.contact_sdf)
 
     def model_features(self, device: Any = None, dtype: torch.dtype = torch.float32) -> torch.Tensor:
         """(S + T, 3 + NUM_SEGMENTS) network input features as a tensor."""
@@ -139,11 +154,31 @@ def build_observation(points_world: np.ndarray, labels: np.ndarray | None, pose:
     obstacles = np.compress(np.isin(cropped.labels, obstacle_labels), cropped.points, axis=0)
     sdf = SceneSDF.from_points(obstacles, config.sdf, box=config.crop)
     timings["sdf_ms"] = sdf.build_ms
+    contact_sdf = None
+    if task_segment == SEGMENT_OBJECT:
+        contact_sdf = _contact_sdf(cropped.points, cropped.labels, obstacle_labels, config)
+        timings["contact_sdf_ms"] = contact_sdf.build_ms if contact_sdf is not None else 0.0
     return SceneObservation(points=cropped.points, labels=cropped.labels, model_points=model_points,
                             model_segments=model_segments, task_segment=task_segment, sdf=sdf, base_pose=pose,
                             world_frame_id=pose.frame_id, base_frame_id=pose.child_frame_id,
                             stamp_ns=pose.stamp_ns if stamp_ns is None else int(stamp_ns), crop_box=config.crop,
-                            obstacle_labels=obstacle_labels, n_input_points=cropped.n_input, timings_ms=timings)
+                            obstacle_labels=obstacle_labels, n_input_points=cropped.n_input, timings_ms=timings,
+                            contact_sdf=contact_sdf)
+
+
+def _contact_sdf(points: np.ndarray, labels: np.ndarray, obstacle_labels: tuple[int, ...],
+                 config: SceneConfig) -> SceneSDF | None:
+    """SDF of the obstacles without the target object, in the target's box grown by contact_padding
+    (down to the crop floor, so the floor closure means the same); None without target points."""
+    target = np.compress(labels == LABEL_OBJECT, points, axis=0)
+    if target.shape[0] == 0:
+        return None
+    pad, crop = config.sdf.contact_padding, config.crop
+    lower = np.maximum(target.min(axis=0) - pad, crop.lower)
+    upper = np.minimum(target.max(axis=0) + pad, crop.upper)
+    lower[2] = crop.lower[2]
+    keep = np.isin(labels, [label for label in obstacle_labels if label != LABEL_OBJECT])
+    return SceneSDF.from_points(np.compress(keep, points, axis=0), config.sdf, box=(lower, upper))
 
 
 def build_observation_from_cloud(cloud: DecodedCloud, pose: PlanarPose, task_segment: int,

@@ -65,7 +65,10 @@ class SDFConfig:
     surface_offset (m): subtracted from every distance (inflates obstacles); bounds_padding (m):
     margin around the points when no box is given. obstacle_labels_*: scan labels that count as
     obstacles per task (grasping: scene + target object; placement: scene + placement area, not
-    the held object; goal reaching: everything).
+    the held object; goal reaching: everything). contact_padding (m): grasping also gets a
+    *contact* SDF of the obstacles without the target object, in the box around the target's
+    points grown by this much (down to the crop floor), for the last waypoint, where the gripper
+    may touch the target but not its support.
     """
 
     voxel_size: float = 0.04
@@ -77,15 +80,16 @@ class SDFConfig:
     obstacle_labels_grasp: tuple[int, ...] = (0, 1)
     obstacle_labels_placement: tuple[int, ...] = (0, 2)
     obstacle_labels_goal: tuple[int, ...] = (0, 1, 2)
+    contact_padding: float = 0.3
 
     def __post_init__(self):
         if not float(self.voxel_size) > 0:
             raise ValueError(f"SDFConfig.voxel_size must be > 0, got {self.voxel_size}")
         if int(self.gap_closing_iterations) < 0:
             raise ValueError(f"SDFConfig.gap_closing_iterations must be >= 0, got {self.gap_closing_iterations}")
-        if not (math.isfinite(self.surface_offset) and self.bounds_padding >= 0):
-            raise ValueError(f"SDFConfig.surface_offset must be finite and bounds_padding >= 0, got "
-                             f"{self.surface_offset}, {self.bounds_padding}")
+        if not (math.isfinite(self.surface_offset) and self.bounds_padding >= 0 and self.contact_padding > 0):
+            raise ValueError(f"SDFConfig.surface_offset must be finite, bounds_padding >= 0 and contact_padding > 0, "
+                             f"got {self.surface_offset}, {self.bounds_padding}, {self.contact_padding}")
         for name in ("obstacle_labels_grasp", "obstacle_labels_placement", "obstacle_labels_goal"):
             labels = tuple(int(v) for v in getattr(self, name))
             if not labels or not set(labels) <= set(KNOWN_LABELS):
@@ -456,3 +460,19 @@ class SceneSDF:
         lo, hi = self.origin.tolist(), self._upper.tolist()
         return (f"SceneSDF(shape={self.shape}, voxel_size={self.voxel_size}, lower={[round(v, 3) for v in lo]}, "
                 f"upper={[round(v, 3) for v in hi]}, dtype={self.dtype}, device={self.device})")
+
+
+class PatchedSDF:
+    """``patch`` inside its box of voxel centres, ``base`` elsewhere: query(points (..., 3)) -> (...).
+
+    For the grasp's last waypoint: the contact SDF (obstacles without the target) near the target,
+    the scene SDF farther away, where the target is never the nearest obstacle within a cost margin.
+    """
+
+    def __init__(self, base: SceneSDF, patch: SceneSDF):
+        self.base, self.patch = base, patch
+
+    def query(self, points: torch.Tensor) -> torch.Tensor:
+        patch = self.patch._on(points.device, points.dtype)
+        inside = ((points >= patch.lower) & (points <= patch.upper)).all(-1)
+        return torch.where(inside, patch.query(points), self.base.query(points))
