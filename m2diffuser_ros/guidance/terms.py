@@ -83,7 +83,8 @@ class CollisionCost(WeightedTerm):
     object, ``SceneObservation.contact_field()``), or skipped when the observation has none; and
     the target's points (``task.object_points``) must stay ``target_margin`` outside the open
     gripper's finger and palm boxes there (the fingers close around the object, not through it;
-    None: not checked).
+    None: not checked). contact_margin: ε_c of that last waypoint against the contact field (the
+    support is near a grasp; None: margin).
     floor_height: the crop removes the floor from the scan, so the floor plane z = floor_height of
     the base frame is added as an obstacle for every point off the base body (None: no floor).
     """
@@ -92,7 +93,14 @@ class CollisionCost(WeightedTerm):
     skip_last_for: tuple[int, ...] = (int(TaskType.GRASP),)
     floor_height: float | None = 0.0
     target_margin: float | None = 0.005
+    contact_margin: float | None = None
     name: str = "collision"
+
+    def __post_init__(self):
+        for name in ("margin", "target_margin", "contact_margin"):
+            value = getattr(self, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"CollisionCost.{name} must be > 0 (None: see the docstring), got {value}")
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
         pts = kin.surface
@@ -105,11 +113,13 @@ class CollisionCost(WeightedTerm):
             return TermValue(zero, {"min_distance_m": torch.full_like(zero, float("inf"))})
         d = scene_distance(observation.sdf, pts, kin.robot, self.floor_height)  # (B, H', N)
         if contact is not None:
-            d = torch.cat([d, scene_distance(contact, last, kin.robot, self.floor_height)], 1)
-        if isinstance(task, GraspTask) and int(task.type) in self.skip_last_for and self.target_margin is not None:
-            inside = gripper_box_distance(kin.robot, kin.final_tcp, task.object_points)  # (B, K, N)
-            clearance = chomp_hinge(inside, self.target_margin).sum((-1, -2))
-            cost = chomp_hinge(d, self.margin).sum((-1, -2)) + clearance
+            d_last = scene_distance(contact, last, kin.robot, self.floor_height)  # (B, 1, N)
+            margin = self.margin if self.contact_margin is None else self.contact_margin
+            cost = chomp_hinge(d, self.margin).sum((-1, -2)) + chomp_hinge(d_last, margin).sum((-1, -2))
+            if isinstance(task, GraspTask) and self.target_margin is not None:
+                inside = gripper_box_distance(kin.robot, kin.final_tcp, task.object_points)  # (B, K, N)
+                cost = cost + chomp_hinge(inside, self.target_margin).sum((-1, -2))
+            d = torch.cat([d, d_last], 1)
             return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
         cost = chomp_hinge(d, self.margin).sum((-1, -2))
         return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
