@@ -13,16 +13,13 @@ import numpy as np
 import pytest
 import torch
 
-from m2diffuser_ros.bag.bench import open_planner_config
 from m2diffuser_ros.bag.reader import read_all
 from m2diffuser_ros.bag.record import BagFormat, SessionTiming, record_scenario, write_bag
 from m2diffuser_ros.bag.replay import ReplayConfig, replay_bag
 from m2diffuser_ros.bag.scenario import from_demo_room
 from m2diffuser_ros.bag.topics import BagTopics
-from m2diffuser_ros.planner import MotionPlanner
-from m2diffuser_ros.planner.defaults import default_planner_config
 from m2diffuser_ros.ros.bag_player import BagPlayer, BagRecorder, node_has_played
-from m2diffuser_ros.ros.harness import Graph, isolated_domain_id, tiny_checkpoint, wait_for
+from m2diffuser_ros.ros.harness import Graph, isolated_domain_id, tiny_open_planner, wait_for
 from m2diffuser_ros.ros.planner_node import PlannerNode
 from m2diffuser_ros.ros.startup import default_scene_config
 
@@ -41,9 +38,7 @@ def trajectory_arrays(msg):
 
 def test_live_node_replay_equals_offline_replay(tmp_path):
     torch.set_num_threads(1)
-    config = open_planner_config(default_planner_config(), num_candidates=2, refine_steps=0, inner_steps=1, scale=1.0,
-                                 grad_clip=0.1)
-    planner = MotionPlanner.from_checkpoint(tiny_checkpoint(tmp_path / "tiny"), dataclasses.replace(config, seed=3))
+    planner = tiny_open_planner(tmp_path / "tiny", seed=3)
     # a goal and then a grasp request in one session: the second plan uses seed + 1 (reseed)
     scenario = from_demo_room("goal", n_points=6000)
     grasp = from_demo_room("grasp", n_points=6000)

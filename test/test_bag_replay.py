@@ -13,16 +13,13 @@ import pytest
 import torch
 
 from m2diffuser_ros.bag import messages as m
-from m2diffuser_ros.bag.bench import open_planner_config
 from m2diffuser_ros.bag.cli import record_main, replay_main
 from m2diffuser_ros.bag.reader import read_all
 from m2diffuser_ros.bag.record import BagFormat, SessionTiming, record_scenario, scenario_messages
 from m2diffuser_ros.bag.replay import ReplayConfig, replay_bag
 from m2diffuser_ros.bag.scenario import Scenario, from_demo_room, parse_metadata
 from m2diffuser_ros.bag.topics import BagTopics
-from m2diffuser_ros.planner import MotionPlanner
-from m2diffuser_ros.planner.defaults import default_planner_config
-from m2diffuser_ros.ros.harness import tiny_checkpoint
+from m2diffuser_ros.ros.harness import tiny_checkpoint, tiny_open_planner
 from m2diffuser_ros.ros.startup import default_scene_config
 from m2diffuser_ros.ros.targets import goal_in_base, grasp_candidates
 from m2diffuser_ros.scene.labels import LABEL_OBJECT, SEGMENT_GOAL, SEGMENT_OBJECT
@@ -36,10 +33,7 @@ QUIET = ReplayConfig(metrics=False, plots=False, progress=False)
 @pytest.fixture(scope="module")
 def planner(tmp_path_factory):
     torch.set_num_threads(1)
-    path = tiny_checkpoint(tmp_path_factory.mktemp("bag_replay") / "tiny")
-    config = open_planner_config(default_planner_config(), num_candidates=2, refine_steps=0, inner_steps=1, scale=1.0,
-                                 grad_clip=0.1)
-    return MotionPlanner.from_checkpoint(path, dataclasses.replace(config, seed=7))
+    return tiny_open_planner(tmp_path_factory.mktemp("bag_replay") / "tiny", seed=7)
 
 
 @pytest.fixture(scope="module")

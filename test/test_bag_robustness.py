@@ -16,16 +16,13 @@ import pytest
 import torch
 
 from m2diffuser_ros.bag import messages as m
-from m2diffuser_ros.bag.bench import open_planner_config
 from m2diffuser_ros.bag.cli import replay_main
 from m2diffuser_ros.bag.reader import BagReadError, BagSource, read_all
 from m2diffuser_ros.bag.record import BagFormat, SessionTiming, scenario_messages, write_bag
 from m2diffuser_ros.bag.replay import ReplayConfig, replay_bag
 from m2diffuser_ros.bag.scenario import from_demo_room
 from m2diffuser_ros.bag.topics import BagTopics
-from m2diffuser_ros.planner import MotionPlanner
-from m2diffuser_ros.planner.defaults import default_planner_config
-from m2diffuser_ros.ros.harness import tiny_checkpoint
+from m2diffuser_ros.ros.harness import tiny_checkpoint, tiny_open_planner
 from m2diffuser_ros.ros.startup import default_scene_config
 from m2diffuser_ros.scene.pointcloud import FLOAT32, FLOAT64, UINT8, UINT16, UINT32, PointFieldData, encode_pointcloud2
 
@@ -37,10 +34,7 @@ TIMING = SessionTiming(duration_s=1.0, scan_times_s=(0.1,), request_times_s=(0.5
 @pytest.fixture(scope="module")
 def planner(tmp_path_factory):
     torch.set_num_threads(1)
-    path = tiny_checkpoint(tmp_path_factory.mktemp("bag_robust") / "tiny")
-    config = open_planner_config(default_planner_config(), num_candidates=2, refine_steps=0, inner_steps=1, scale=1.0,
-                                 grad_clip=0.1)
-    return MotionPlanner.from_checkpoint(path, config)
+    return tiny_open_planner(tmp_path_factory.mktemp("bag_robust") / "tiny", seed=0)
 
 
 @pytest.fixture(scope="module")

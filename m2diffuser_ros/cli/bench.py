@@ -9,7 +9,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import statistics
 import sys
+import time
+from collections.abc import Callable
 
 BENCHMARKS = {
     "kinematics": "m2diffuser_ros.robot.bench",
@@ -21,6 +24,18 @@ BENCHMARKS = {
     "physics": "m2diffuser_ros.physics.bench",
     "replay": "m2diffuser_ros.bag.bench",
 }
+
+
+def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 2) -> tuple[float, float]:
+    """(median, min) wall time of ``fn()`` in ms over ``repeats`` calls after ``warmup`` untimed ones."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(max(1, repeats)):
+        start = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - start) * 1e3)
+    return statistics.median(times), min(times)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -59,6 +59,54 @@ def config_diff(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
             for k in sorted(set(fa) | set(fb)) if fa.get(k, "<missing>") != fb.get(k, "<missing>")]
 
 
+def write_folder(path: str | Path, fmt: str, config: dict[str, Any], weights: dict[str, torch.Tensor],
+                 metadata: dict[str, Any] | None) -> Path:
+    """The folder format shared by every checkpoint kind: safetensors weights whose header repeats
+    ``config`` (format + version included) as JSON, config.yaml, metadata.json."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().to("cpu").contiguous() for k, v in weights.items()}
+    save_file(weights, str(path / WEIGHTS), metadata={"format": fmt, "config": json.dumps(config, sort_keys=True)})
+    (path / CONFIG).write_text(yaml.safe_dump(config, sort_keys=False))
+    (path / METADATA).write_text(json.dumps(metadata or {}, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def read_folder_config(path: Path, kind: str = "checkpoint") -> dict[str, Any]:
+    """config.yaml of a checkpoint folder, refused when a file is missing or when it differs from the
+    config stored with the weights (a config.yaml edited by hand)."""
+    for name in (CONFIG, WEIGHTS):
+        if not (path / name).is_file():
+            raise FileNotFoundError(f"{kind} {path}: missing {name}")
+    data = yaml.safe_load((path / CONFIG).read_text()) or {}
+    with safe_open(str(path / WEIGHTS), framework="pt") as f:
+        stored = json.loads((f.metadata() or {}).get("config", "{}"))
+    diff = config_diff(data, stored) if stored else []
+    if diff:
+        raise CheckpointMismatchError(path, f"{CONFIG} differs from the config stored with the weights "
+                                      "(config.yaml vs weights)", diff)
+    return data
+
+
+def check_expected(path: Path, config: dict[str, Any], expect: dict[str, Any] | None) -> None:
+    """Refuse a checkpoint config that differs from the caller's expected one (None: anything goes)."""
+    diff = config_diff(config, expect) if expect is not None else []
+    if diff:
+        raise CheckpointMismatchError(path, "config differs from the expected one (checkpoint vs expected)", diff)
+
+
+def load_fitting_weights(path: Path, module: torch.nn.Module, weights: dict[str, torch.Tensor] | None = None) -> None:
+    """Load the folder's weights into ``module``; names and shapes must fit exactly."""
+    weights = load_file(str(path / WEIGHTS)) if weights is None else weights
+    own = module.state_dict()
+    bad = sorted(set(own) ^ set(weights))
+    bad += [f"{k} {tuple(weights[k].shape)} vs {tuple(own[k].shape)}" for k in sorted(set(own) & set(weights))
+            if weights[k].shape != own[k].shape]
+    if bad:
+        raise CheckpointMismatchError(path, "weights do not fit the network built from the config", bad)
+    module.load_state_dict(weights)
+
+
 def config_from_checkpoint_dict(data: dict[str, Any], path: Path) -> DiffusionModelConfig:
     """Strictly build the config: every field of the code's dataclasses must be present, no others."""
     if data.get("format") != FORMAT or data.get("version") != VERSION:
@@ -79,14 +127,8 @@ def config_from_checkpoint_dict(data: dict[str, Any], path: Path) -> DiffusionMo
 def save_checkpoint(path: str | Path, model: DiffusionModel, metadata: dict[str, Any] | None = None,
                     state_dict: dict[str, torch.Tensor] | None = None) -> Path:
     """Write ``model``'s config and weights (or ``state_dict``, e.g. EMA weights) and metadata to folder ``path``."""
-    path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
     config = {"format": FORMAT, "version": VERSION, **model.config.to_dict()}
-    weights = {k: v.detach().to("cpu").contiguous() for k, v in (state_dict or model.state_dict()).items()}
-    save_file(weights, str(path / WEIGHTS), metadata={"format": FORMAT, "config": json.dumps(config, sort_keys=True)})
-    (path / CONFIG).write_text(yaml.safe_dump(config, sort_keys=False))
-    (path / METADATA).write_text(json.dumps(metadata or {}, indent=2, sort_keys=True) + "\n")
-    return path
+    return write_folder(path, FORMAT, config, state_dict or model.state_dict(), metadata)
 
 
 def read_metadata(path: str | Path) -> dict[str, Any]:
@@ -98,29 +140,9 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu",
                     expect: DiffusionModelConfig | None = None) -> DiffusionModel:
     """Build the model from ``path``'s config and load its weights; eval mode, on ``device``."""
     path = Path(path)
-    for name in (CONFIG, WEIGHTS):
-        if not (path / name).is_file():
-            raise FileNotFoundError(f"checkpoint {path}: missing {name}")
-    data = yaml.safe_load((path / CONFIG).read_text()) or {}
+    data = read_folder_config(path)
     config = config_from_checkpoint_dict(data, path)
-    with safe_open(str(path / WEIGHTS), framework="pt") as f:
-        stored = json.loads((f.metadata() or {}).get("config", "{}"))
-    if stored:
-        diff = config_diff(data, stored)
-        if diff:
-            raise CheckpointMismatchError(path, f"{CONFIG} differs from the config stored with the weights "
-                                          "(config.yaml vs weights)", diff)
-    if expect is not None:
-        diff = config_diff(config.to_dict(), expect.to_dict())
-        if diff:
-            raise CheckpointMismatchError(path, "config differs from the expected one (checkpoint vs expected)", diff)
+    check_expected(path, config.to_dict(), None if expect is None else expect.to_dict())
     model = DiffusionModel(config)
-    weights = load_file(str(path / WEIGHTS))
-    own = model.state_dict()
-    bad = sorted(set(own) ^ set(weights))
-    bad += [f"{k} {tuple(weights[k].shape)} vs {tuple(own[k].shape)}" for k in sorted(set(own) & set(weights))
-            if weights[k].shape != own[k].shape]
-    if bad:
-        raise CheckpointMismatchError(path, "weights do not fit the network built from the config", bad)
-    model.load_state_dict(weights)
+    load_fitting_weights(path, model)
     return model.to(device).eval()

@@ -14,19 +14,10 @@ import time
 import numpy as np
 import torch
 
+from ..cli.bench import median_ms
+
 CANDIDATES = 8
 TARGET_MS = 5.0
-
-
-def _median_ms(fn, repeats: int) -> tuple[float, float]:
-    fn()
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t0) * 1000)
-    return float(np.median(times)), float(np.min(times))
 
 
 def run(args) -> dict:
@@ -72,9 +63,9 @@ def run(args) -> dict:
         return g
 
     repeats = max(5, int(getattr(args, "repeats", 20)))
-    energy_med, energy_min = _median_ms(energy_grad, repeats)
-    term_med, term_min = _median_ms(term_grad, repeats)
-    encode_med, _ = _median_ms(encode, max(3, repeats // 4))
+    energy_med, energy_min = median_ms(energy_grad, repeats)
+    term_med, term_min = median_ms(term_grad, repeats)
+    encode_med, _ = median_ms(encode, max(3, repeats // 4))
     return {"benchmark": "grasp_energy", "checkpoint": term.checkpoint, "candidates": CANDIDATES,
             "threads": torch.get_num_threads(), "repeats": repeats, "load_ms": round(load_ms, 1),
             "encode_ms": round(encode_med, 2), "energy_grad_ms": round(energy_med, 2), "energy_grad_min_ms": round(energy_min, 2),

@@ -7,46 +7,41 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import torch
-import yaml
-from safetensors.torch import load_file, safe_open, save_file
+from safetensors.torch import load_file
 
 from ..config import from_dict
-from ..diffusion.checkpoint import CheckpointMismatchError, config_diff
+from ..diffusion.checkpoint import (
+    WEIGHTS,
+    CheckpointMismatchError,
+    check_expected,
+    load_fitting_weights,
+    read_folder_config,
+    write_folder,
+)
 from .config import GraspEnergyModelConfig
 from .model import GraspEnergyNetwork
 
 FORMAT = "m2diffuser-grasp-energy"
 VERSION = 1
-WEIGHTS, CONFIG, METADATA = "model.safetensors", "config.yaml", "metadata.json"
 MAX_BYTES = 10 * 1024 * 1024
 
 
 def save_grasp_energy(path: str | Path, net: GraspEnergyNetwork, metadata: dict[str, Any] | None = None) -> Path:
-    path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
     config = {"format": FORMAT, "version": VERSION, "model": net.config.to_dict()}
-    weights = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
-    save_file(weights, str(path / WEIGHTS), metadata={"format": FORMAT, "config": json.dumps(config, sort_keys=True)})
-    (path / CONFIG).write_text(yaml.safe_dump(config, sort_keys=False))
-    (path / METADATA).write_text(json.dumps(metadata or {}, indent=2, sort_keys=True) + "\n")
-    return path
+    return write_folder(path, FORMAT, config, net.state_dict(), metadata)
 
 
 def load_grasp_energy(path: str | Path, device: str | torch.device = "cpu",
                       expect: GraspEnergyModelConfig | None = None) -> GraspEnergyNetwork:
     """The network of ``path`` in eval mode; CheckpointMismatchError names what does not fit."""
     path = Path(path)
-    for name in (CONFIG, WEIGHTS):
-        if not (path / name).is_file():
-            raise FileNotFoundError(f"grasp-energy checkpoint {path}: missing {name}")
-    data = yaml.safe_load((path / CONFIG).read_text()) or {}
+    data = read_folder_config(path, "grasp-energy checkpoint")
     if data.get("format") != FORMAT or data.get("version") != VERSION:
         raise CheckpointMismatchError(path, f"not a {FORMAT} v{VERSION} config",
                                       [f"format={data.get('format')!r}", f"version={data.get('version')!r}"])
@@ -57,26 +52,12 @@ def load_grasp_energy(path: str | Path, device: str | torch.device = "cpu",
     if known - set(model):
         raise CheckpointMismatchError(path, "config keys this code needs are missing", sorted(f"model.{k}" for k in known - set(model)))
     config = from_dict(GraspEnergyModelConfig, model)
-    with safe_open(str(path / WEIGHTS), framework="pt") as f:
-        stored = json.loads((f.metadata() or {}).get("config", "{}"))
-    diff = config_diff(data, stored) if stored else []
-    if diff:
-        raise CheckpointMismatchError(path, f"{CONFIG} differs from the config stored with the weights", diff)
-    if expect is not None:
-        diff = config_diff(config.to_dict(), expect.to_dict())
-        if diff:
-            raise CheckpointMismatchError(path, "config differs from the expected one (checkpoint vs expected)", diff)
+    check_expected(path, config.to_dict(), None if expect is None else expect.to_dict())
     weights = load_file(str(path / WEIGHTS))
     if "query" not in weights:
         raise CheckpointMismatchError(path, "weights lack the gripper query points", ["query"])
     net = GraspEnergyNetwork(config, weights["query"].numpy())
-    own = net.state_dict()
-    bad = sorted(set(own) ^ set(weights))
-    bad += [f"{k} {tuple(weights[k].shape)} vs {tuple(own[k].shape)}" for k in sorted(set(own) & set(weights))
-            if weights[k].shape != own[k].shape]
-    if bad:
-        raise CheckpointMismatchError(path, "weights do not fit the network built from the config", bad)
-    net.load_state_dict(weights)
+    load_fitting_weights(path, net, weights)
     for p in net.parameters():
         p.requires_grad_(False)
     return net.to(device).eval()

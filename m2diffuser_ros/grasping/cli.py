@@ -70,7 +70,8 @@ def generate(recipe, force: bool = False) -> None:
 
 
 def export(src: str, dst: str) -> Path:
-    from .checkpoint import CONFIG, MAX_BYTES, METADATA, WEIGHTS, load_grasp_energy
+    from ..diffusion.checkpoint import CONFIG, METADATA, WEIGHTS
+    from .checkpoint import MAX_BYTES, load_grasp_energy
 
     load_grasp_energy(src)  # refuses a broken checkpoint before copying
     size = (Path(src) / WEIGHTS).stat().st_size

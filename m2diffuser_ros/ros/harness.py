@@ -174,3 +174,17 @@ def tiny_checkpoint(path: str | Path, seed: int = 0) -> Path:
                             d_model=32, num_layers=1, num_heads=2, time_dim=32)
     model = DiffusionModel(DiffusionModelConfig(model=model_cfg, diffusion=DiffusionConfig(num_steps=8)))
     return save_checkpoint(path, model, {"note": "untrained test checkpoint (m2diffuser_ros.ros.harness)"})
+
+
+def tiny_open_planner(path: str | Path, seed: int = 0):
+    """A MotionPlanner on a fresh ``tiny_checkpoint`` at ``path``: 2 candidates, cheap guidance, every validity
+    threshold open, so each request is planned and published (plumbing tests of bags and nodes)."""
+    import dataclasses
+
+    from ..bag.bench import open_planner_config
+    from ..planner import MotionPlanner
+    from ..planner.defaults import default_planner_config
+
+    config = open_planner_config(default_planner_config(), num_candidates=2, refine_steps=0, inner_steps=1, scale=1.0,
+                                 grad_clip=0.1)
+    return MotionPlanner.from_checkpoint(tiny_checkpoint(path), dataclasses.replace(config, seed=seed))

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import statistics
 import time
 
 import numpy as np
 import torch
 
+from ..cli.bench import median_ms
 from .crop import CropConfig, crop_to_base
 from .labels import SEGMENT_OBJECT
 from .pointcloud import decode_pointcloud2, encode_pointcloud2
@@ -17,14 +17,7 @@ from .synthetic import DEMO_POSE, make_demo_scene
 
 
 def _median_ms(fn, repeats: int, warmup: int = 2) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - start) * 1e3)
-    return round(statistics.median(times), 3)
+    return round(median_ms(fn, repeats, warmup)[0], 3)
 
 
 def run(args) -> dict:
