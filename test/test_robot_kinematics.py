@@ -227,3 +227,27 @@ def test_self_collision_hinge_matches_the_dense_pair_hinge(robot):
     far[..., 0] += 20.0  # far from the base frame's origin: the float32 screen stays accurate
     _, nearest32 = robot.self_collision_hinge(far, margin)
     torch.testing.assert_close(nearest32, robot.self_collision_distance(far), atol=2e-5, rtol=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_posing_points_per_frame_run_equals_the_per_point_gather(robot, dtype):
+    """The per-run matmul of large batches and the per-point pose gather of small ones agree, values and gradients."""
+    from m2diffuser_ros.robot.model import RUNS_MIN_POINTS, frame_runs, transform_points_per_frame
+
+    assert frame_runs(np.array([3, 3, 1, 1, 1, 3])) == ((3, 0, 2), (1, 2, 5), (3, 5, 6))
+    assert frame_runs(np.array([], dtype=int)) == ()
+    gen = torch.Generator().manual_seed(0)
+    q = (home_configuration(dtype) + 0.5 * torch.randn(40, 10, generator=gen, dtype=dtype)).requires_grad_(True)
+    local, frames = robot.local_surface_points(512)
+    assert 40 * 512 >= RUNS_MIN_POINTS
+    local, frames_t = torch.as_tensor(local, dtype=dtype), torch.as_tensor(frames)
+    poses = robot.link_poses(q)
+    weights = torch.randn(40, 512, 3, generator=gen, dtype=dtype)
+    runs = transform_points_per_frame(poses, local, frames_t, frame_runs(frames))
+    gather = transform_points_per_frame(poses, local, frames_t)
+    tol = 1e-6 if dtype == torch.float32 else 1e-12
+    torch.testing.assert_close(runs, gather, rtol=0, atol=tol)
+    (g_runs,) = torch.autograd.grad((runs * weights).sum(), q, retain_graph=True)
+    (g_gather,) = torch.autograd.grad((gather * weights).sum(), q)
+    torch.testing.assert_close(g_runs, g_gather, rtol=1e-5 if dtype == torch.float32 else 1e-10, atol=1e-4 if dtype == torch.float32 else 1e-10)
+    torch.testing.assert_close(robot.surface_points(q, 512), gather, rtol=0, atol=tol)

@@ -194,7 +194,16 @@ class RobotModel:
         poses = self.link_poses(q) if poses is None else poses
         local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], poses)
         frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], poses.new_zeros(0, dtype=torch.long))
-        return transform_points_per_frame(poses, local, frames)
+        return transform_points_per_frame(poses, local, frames, self._frame_runs(f"surf_{count}", lambda: self.local_surface_points(count)[1]))
+
+    def _frame_runs(self, name: str, frames_fn) -> tuple[tuple[int, int, int], ...]:
+        """Cached contiguous (frame, start, end) runs of a fixed frame-index array (see transform_points_per_frame)."""
+        key = ("runs", name)
+        if key not in self._surface_cache:
+            runs = frame_runs(np.asarray(frames_fn()))
+            with self._lock:
+                self._surface_cache[key] = runs
+        return self._surface_cache[key]
 
     def surface_points_on_base(self, count: int | None = None) -> np.ndarray:
         """(count,) bool: which surface points belong to the base body (they stand on the floor)."""
@@ -306,7 +315,7 @@ class RobotModel:
         poses = self.link_poses(q) if poses is None else poses
         local = self._const("sphere_c", lambda: self._spheres[0], poses)
         frames = self._const("sphere_f", lambda: self._spheres[2], poses.new_zeros(0, dtype=torch.long))
-        return transform_points_per_frame(poses, local, frames)
+        return transform_points_per_frame(poses, local, frames, self._frame_runs("spheres", lambda: self._spheres[2]))
 
     def self_collision_pair_distances(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
         """Signed distance of every checked sphere pair: (..., 10) -> (..., P); negative = overlap."""
@@ -345,7 +354,7 @@ class RobotModel:
         radii = self._const("sphere_r", lambda: self._spheres[1], poses)
         count = local.shape[0]
         with torch.no_grad():
-            c = transform_points_per_frame(flat, local, frames)  # (L, S, 3)
+            c = transform_points_per_frame(flat, local, frames, self._frame_runs("spheres", lambda: self._spheres[2]))  # (L, S, 3)
             c = c - c.mean(-2, keepdim=True)
             norms = (c * c).sum(-1)
             gram = torch.baddbmm(norms[:, :, None] + norms[:, None, :], c, c.transpose(1, 2), alpha=-2.0)
@@ -421,10 +430,31 @@ def build_exact_chain(urdf_text: str) -> pk.Chain:
     return pk.Chain(root, dtype=torch.float64)
 
 
-def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
-    """Pose points given in their own frames: poses (..., F, 4, 4), local (N, 3), frames (N,) -> (..., N, 3)."""
-    posed = poses.index_select(-3, frames)  # (..., N, 4, 4); index_select is ~5x faster than fancy indexing
-    return (posed[..., :3, :3] @ local.unsqueeze(-1)).squeeze(-1) + posed[..., :3, 3]
+# Below this many posed points (batch x points) one gather of a pose per point is faster than a matmul per run.
+RUNS_MIN_POINTS = 8192
+
+
+def frame_runs(frames: np.ndarray) -> tuple[tuple[int, int, int], ...]:
+    """Contiguous runs of equal frame indices (N,) -> ((frame, start, end), ...)."""
+    if len(frames) == 0:
+        return ()
+    cuts = np.flatnonzero(np.diff(frames)) + 1
+    starts, ends = np.r_[0, cuts], np.r_[cuts, len(frames)]
+    return tuple((int(frames[s]), int(s), int(e)) for s, e in zip(starts, ends))
+
+
+def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames: torch.Tensor,
+                               runs: tuple[tuple[int, int, int], ...] | None = None) -> torch.Tensor:
+    """Pose points given in their own frames: poses (..., F, 4, 4), local (N, 3), frames (N,) -> (..., N, 3).
+
+    runs: ``frame_runs(frames)``. With them, large batches pose each run of points with one matmul by
+    its frame's pose instead of gathering a 4x4 pose per point (5-7x faster at 400 x 1024 points).
+    """
+    if runs is None or poses[..., 0, 0, 0].numel() * local.shape[0] < RUNS_MIN_POINTS:
+        posed = poses.index_select(-3, frames)  # (..., N, 4, 4); index_select is ~5x faster than fancy indexing
+        return (posed[..., :3, :3] @ local.unsqueeze(-1)).squeeze(-1) + posed[..., :3, 3]
+    return torch.cat([local[s:e] @ poses[..., f, :3, :3].transpose(-1, -2) + poses[..., f, None, :3, 3]
+                      for f, s, e in runs], -2)
 
 
 # Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning
