@@ -114,8 +114,8 @@ class Expert:
         return (torch.relu(self.lo + m - q) ** 2 + torch.relu(q - self.hi + m) ** 2).sum(-1)
 
     def _self(self, q, poses) -> torch.Tensor:
-        d = self.robot.self_collision_pair_distances(q, poses)
-        return (torch.relu(0.02 - d) ** 2).sum(-1)
+        """Σ relu(0.02 - d)² over the checked sphere pairs (...,): only the pairs within 2 cm enter autograd."""
+        return self.robot.self_collision_hinge(q, 0.02, poses)[0]
 
     # ------------------------------------------------------------------ IK
     def _ik(self, problems, goals: torch.Tensor, init: torch.Tensor, iterations: int) -> tuple[torch.Tensor, torch.Tensor]:
