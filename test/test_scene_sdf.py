@@ -167,8 +167,19 @@ def test_batch_shapes_dtypes_and_devices(scene):
     torch.testing.assert_close(sdf.query(mixed)[:50], sdf.query(inside), atol=0, rtol=0)
 
 
+def _grid_sample_reference(sdf: SceneSDF, points: torch.Tensor) -> torch.Tensor:
+    """Trilinear interpolation by torch's grid_sample (border padding) plus the distance to the box: the reference."""
+    import torch.nn.functional as F
+
+    scale = 2.0 / (sdf.upper - sdf.origin)
+    coords = (points - sdf.origin) * scale - 1.0
+    grid = sdf.values.permute(2, 1, 0)[None, None]
+    value = F.grid_sample(grid, coords.view(1, -1, 1, 1, 3), mode="bilinear", padding_mode="border", align_corners=True)
+    return value.view(-1) + torch.linalg.vector_norm(points - points.clamp(sdf.origin, sdf.upper), dim=-1)
+
+
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_coefficient_table_matches_grid_sample_inside_and_outside(scene, dtype, monkeypatch):
+def test_coefficient_table_and_corner_gather_match_grid_sample_inside_and_outside(scene, dtype, monkeypatch):
     _, sdf, queries, _ = scene
     rng = np.random.default_rng(3)
     points = np.concatenate([queries[:3000], rng.uniform(LOWER - 0.7, UPPER + 0.7, size=(3000, 3))])
@@ -178,18 +189,25 @@ def test_coefficient_table_matches_grid_sample_inside_and_outside(scene, dtype, 
     assert table._table is not None  # the fast path ran
     with torch.no_grad():  # the value-only path
         torch.testing.assert_close(table.query(points), value, atol=0, rtol=0)
-    monkeypatch.setattr(sdf_module, "TABLE_MAX_BYTES", 0)
-    reference = SceneSDF(table.values.clone(), table.origin, table.voxel_size)
-    ref_value, ref_grad = reference.query_with_gradient(points)
-    assert reference._table is None  # grid_sample + autograd
     atol = 1e-5 if dtype == torch.float32 else 1e-10
-    torch.testing.assert_close(value, ref_value, atol=atol, rtol=0)
+    p = points.clone().requires_grad_(True)
+    (ref_grad,) = torch.autograd.grad(_grid_sample_reference(table, p).sum(), p)
+    torch.testing.assert_close(value, _grid_sample_reference(table, points), atol=atol, rtol=0)
     off_faces = (torch.remainder((points - table.origin) / table.voxel_size, 1.0) - 0.5).abs().amax(-1) < 0.49
     torch.testing.assert_close(grad[off_faces], ref_grad[off_faces], atol=100 * atol, rtol=0)
-    with pytest.raises(RuntimeError):  # differentiable once: no silently-zero Hessian
-        p = points[:5].clone().requires_grad_(True)
-        (g,) = torch.autograd.grad(table.query(p).sum(), p, create_graph=True)
-        torch.autograd.grad(g.sum(), p)
+    monkeypatch.setattr(sdf_module, "TABLE_MAX_BYTES", 0)
+    corners = SceneSDF(table.values.clone(), table.origin, table.voxel_size)
+    corner_value, corner_grad = corners.query_with_gradient(points)
+    assert corners._table is None  # the corner gather ran: same coefficients, formed per point
+    torch.testing.assert_close(corner_value, value, atol=atol * 1e-2, rtol=0)
+    torch.testing.assert_close(corner_grad, grad, atol=atol, rtol=0)
+    with torch.no_grad():
+        torch.testing.assert_close(corners.query(points), corner_value, atol=0, rtol=0)
+    for field in (table, corners):
+        with pytest.raises(RuntimeError):  # differentiable once: no silently-zero Hessian
+            p = points[:5].clone().requires_grad_(True)
+            (g,) = torch.autograd.grad(field.query(p).sum(), p, create_graph=True)
+            torch.autograd.grad(g.sum(), p)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

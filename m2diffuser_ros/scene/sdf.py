@@ -31,7 +31,9 @@ query for grids made otherwise). A query is one contiguous row gather per point 
 operations that give the value and its exact gradient together, so the backward pass is one multiply
 (about 2x faster than ``grid_sample`` forward + backward on a CPU core); without autograd the gradient
 is skipped. The table holds 8 values per cell (33 MB for the default box at 4 cm in float32); grids
-whose table would pass ``TABLE_MAX_BYTES`` use ``grid_sample`` + autograd instead (same values). The
+whose table would pass ``TABLE_MAX_BYTES`` gather each point's 8 corner values from the grid instead and
+form the same coefficients on the fly (``corner_query``: same values, no extra memory, about 1.5x the
+table's time and still far faster than ``grid_sample``, whose backward pass is slow on a CPU). The
 query is differentiable once (its gradient is piecewise constant per cell and has no second derivative).
 """
 
@@ -43,14 +45,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from scipy import ndimage
 
 from .crop import CropConfig
 from .labels import KNOWN_LABELS, SEGMENT_GOAL, SEGMENT_OBJECT, SEGMENT_PLACEMENT, check_task_segment
 
 _FLOATS = (torch.float32, torch.float64)
-TABLE_MAX_BYTES = 128 * 2**20  # above this (e.g. the 6 x 6 x 2 m box at 2 cm: 283 MB), query with grid_sample
+TABLE_MAX_BYTES = 128 * 2**20  # above this (e.g. the 6 x 6 x 2 m box at 2 cm: 283 MB), query with corner_query
 
 
 @dataclass(frozen=True)
@@ -203,22 +204,19 @@ def trilinear_table(values: torch.Tensor) -> torch.Tensor:
     return torch.stack(coefficients, -1).reshape(-1, 8).contiguous()
 
 
-def table_query(points: torch.Tensor, table: torch.Tensor, offset: torch.Tensor, inv_voxel: float, last: torch.Tensor,
-                strides: torch.Tensor, voxel_size: float, with_gradient: bool = True
-                ) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Distance (N,) and, if asked, its gradient (N, 3) at points (N, 3) from a ``trilinear_table``.
-
-    offset: -origin / voxel_size (3,); last: shape - 1 (3,); strides: cell-number strides (3,) in
-    the points' dtype. Outside the box of voxel centres: the value at the nearest box point plus the
-    distance to the box (skipped on the CPU when no point is outside; checking would cost a device
-    sync on CUDA).
-    """
+def _cell_coordinates(points: torch.Tensor, offset: torch.Tensor, inv_voxel: float, last: torch.Tensor):
+    """Voxel coordinates u (N, 3), their clamp to the box of voxel centres, the cell (N, 3) and x, y, z in it."""
     u = torch.add(offset, points, alpha=inv_voxel)  # voxel units: cell corners at integers
     clamped = torch.clamp(u, torch.zeros_like(last), last)
     cell = torch.minimum(clamped.floor(), last - 1)
     x, y, z = (clamped - cell).t().contiguous()
-    index = (cell @ strides).to(torch.int64)  # exact: strides keep cell numbers below 2**24 (float32)
-    a0, a1, a2, a3, a4, a5, a6, a7 = table.index_select(0, index).unbind(-1)
+    return u, clamped, cell, x, y, z
+
+
+def _interpolate(points, u, clamped, last, x, y, z, coefficients, inv_voxel: float, voxel_size: float,
+                 with_gradient: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Value (N,) and gradient (N, 3) of the cell polynomials a0..a7 (each (N,)) at x, y, z, extended outside the box."""
+    a0, a1, a2, a3, a4, a5, a6, a7 = coefficients
     yz = y * z
     gradient = None
     if with_gradient:
@@ -243,20 +241,52 @@ def table_query(points: torch.Tensor, table: torch.Tensor, offset: torch.Tensor,
     return value, gradient
 
 
-class _TableQuery(torch.autograd.Function):
-    """Distance (N,) at points (N, 3) from a coefficient table; the gradient comes out of the forward pass."""
+def table_query(points: torch.Tensor, table: torch.Tensor, offset: torch.Tensor, inv_voxel: float, last: torch.Tensor,
+                strides: torch.Tensor, voxel_size: float, with_gradient: bool = True
+                ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Distance (N,) and, if asked, its gradient (N, 3) at points (N, 3) from a ``trilinear_table``.
+
+    offset: -origin / voxel_size (3,); last: shape - 1 (3,); strides: cell-number strides (3,) in
+    the points' dtype. Outside the box of voxel centres: the value at the nearest box point plus the
+    distance to the box (skipped on the CPU when no point is outside; checking would cost a device
+    sync on CUDA).
+    """
+    u, clamped, cell, x, y, z = _cell_coordinates(points, offset, inv_voxel, last)
+    index = (cell @ strides).to(torch.int64)  # exact: strides keep cell numbers below 2**24 (float32)
+    coefficients = table.index_select(0, index).unbind(-1)
+    return _interpolate(points, u, clamped, last, x, y, z, coefficients, inv_voxel, voxel_size, with_gradient)
+
+
+def corner_query(points: torch.Tensor, flat_values: torch.Tensor, offset: torch.Tensor, inv_voxel: float,
+                 last: torch.Tensor, corner_offsets: torch.Tensor, vertex_strides: torch.Tensor, voxel_size: float,
+                 with_gradient: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``table_query`` for grids too large for a table: the 8 corner values of each point's cell are
+    gathered from the flat grid (flat_values (V,), vertex_strides (3,) int64 of the (i, j, k) vertex
+    numbers, corner_offsets (8,) int64 in ``trilinear_table``'s corner order) and turned into the same
+    coefficients per point, so both give the same values."""
+    u, clamped, cell, x, y, z = _cell_coordinates(points, offset, inv_voxel, last)
+    base = (cell.to(torch.int64) * vertex_strides).sum(-1)
+    corners = flat_values.index_select(0, (base[:, None] + corner_offsets).reshape(-1)).view(-1, 8)
+    c000, c100, c010, c001, c110, c101, c011, c111 = corners.unbind(-1)
+    coefficients = (c000, c100 - c000, c010 - c000, c001 - c000, c110 - c100 - c010 + c000,
+                    c101 - c100 - c001 + c000, c011 - c010 - c001 + c000,
+                    c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000)
+    return _interpolate(points, u, clamped, last, x, y, z, coefficients, inv_voxel, voxel_size, with_gradient)
+
+
+class _KnownGradient(torch.autograd.Function):
+    """Distance (N,) at points (N, 3) whose gradient (N, 3) the query computed with the value."""
 
     @staticmethod
-    def forward(ctx, points, table, offset, inv_voxel, last, strides, voxel_size):
-        value, gradient = table_query(points, table, offset, inv_voxel, last, strides, voxel_size)
+    def forward(ctx, points, value, gradient):
         ctx.save_for_backward(gradient)
-        return value
+        return value.view_as(value)
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_value):
         (gradient,) = ctx.saved_tensors
-        return grad_value[:, None] * gradient, None, None, None, None, None, None
+        return grad_value[:, None] * gradient, None, None
 
 
 class SceneSDF:
@@ -280,12 +310,11 @@ class SceneSDF:
         self.voxel_size = float(voxel_size)
         self.build_ms = float(build_ms)
         self.stats = dict(stats or {})
-        self._grid = values.permute(2, 1, 0).contiguous()[None, None]  # (1, 1, Z, Y, X): grid_sample's (D, H, W)
+        self._grid = values.permute(2, 1, 0).contiguous()[None, None]  # (1, 1, Z, Y, X), flat index x + X·(y + Y·z)
         self.origin = origin
         self._upper = origin + (torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1) * voxel_size
-        self._scale = 2.0 / (self._upper - self.origin)
-        self._offset = -self.origin * self._scale - 1.0
         self._table: torch.Tensor | None = None  # built on the first query (trilinear_table)
+        self._corners: tuple[torch.Tensor, torch.Tensor] | None = None  # corner_query's layout, without a table
         self._copies: dict[tuple[torch.device, torch.dtype], SceneSDF] = {}
 
     # --- construction -------------------------------------------------------------------------
@@ -417,36 +446,44 @@ class SceneSDF:
         flat = points.reshape(-1, 3)
         if flat.shape[0] == 0:
             return points.new_zeros(points.shape[:-1])
+        differentiable = torch.is_grad_enabled() and flat.requires_grad
         table = sdf._coefficient_table()
-        if table is not None:
-            args = (flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last, sdf._strides, sdf.voxel_size)
-            if torch.is_grad_enabled() and flat.requires_grad:
-                return _TableQuery.apply(*args).view(points.shape[:-1])
-            return table_query(*args, with_gradient=False)[0].view(points.shape[:-1])
-        coords = torch.addcmul(sdf._offset, flat, sdf._scale)  # grid_sample's [-1, 1] coordinates
-        value = F.grid_sample(sdf._grid, coords.view(1, -1, 1, 1, 3), mode="bilinear", padding_mode="border",
-                              align_corners=True).view(-1)
-        # border padding already clamps to the box of voxel centres; add the distance to that box. On
-        # the CPU, skip it when every point is inside (checking would cost a device sync on CUDA).
-        if flat.device.type != "cpu" or not bool(((flat >= sdf.origin) & (flat <= sdf._upper)).all()):
-            value = value + torch.linalg.vector_norm(flat - flat.clamp(sdf.origin, sdf._upper), dim=-1)
+        with torch.no_grad():
+            if table is not None:
+                value, gradient = table_query(flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last,
+                                              sdf._strides, sdf.voxel_size, differentiable)
+            else:
+                value, gradient = corner_query(flat, sdf._grid.view(-1), sdf._table_offset, 1.0 / sdf.voxel_size,
+                                               sdf._last, *sdf._corner_layout(), sdf.voxel_size, differentiable)
+        if differentiable:
+            value = _KnownGradient.apply(flat, value, gradient)
         return value.view(points.shape[:-1])
 
     def _coefficient_table(self) -> torch.Tensor | None:
         """The (cells, 8) table, built once; None when it would pass TABLE_MAX_BYTES."""
         if self._table is None:
             shape = self.shape
+            self._last = torch.tensor(shape, dtype=self.dtype, device=self.device) - 1
+            self._table_offset = -self.origin / self.voxel_size
             cells = (shape[0] - 1) * (shape[1] - 1) * (shape[2] - 1)
             if cells * 8 * self._grid.element_size() > TABLE_MAX_BYTES:
                 return None
             if self.dtype == torch.float32 and cells >= 2**24:
                 return None  # cell numbers computed in float32 would not be exact
             self._table = trilinear_table(self.values)
-            self._last = torch.tensor(shape, dtype=self.dtype, device=self.device) - 1
             self._strides = torch.tensor([(shape[1] - 1) * (shape[2] - 1), shape[2] - 1, 1], dtype=self.dtype,
                                          device=self.device)
-            self._table_offset = -self.origin / self.voxel_size
         return self._table
+
+    def _corner_layout(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(corner offsets (8,), vertex strides (3,)) of the flat (Z, Y, X)-major grid, for corner_query."""
+        if self._corners is None:
+            nx, ny, _ = self.shape
+            strides = torch.tensor([1, nx, nx * ny], dtype=torch.int64, device=self.device)
+            corner = torch.tensor([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [1, 0, 1], [0, 1, 1], [1, 1, 1]],
+                                  dtype=torch.int64, device=self.device)
+            self._corners = ((corner * strides).sum(-1), strides)
+        return self._corners
 
     def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(distance (...), gradient (..., 3)) at points (..., 3), detached from any outer graph."""
