@@ -28,6 +28,7 @@ from .base_path import resample, smooth
 from .config import ExpertConfig
 from .problems import Problem
 from .validate import Validation, rotation_error_deg, validate_trajectories
+from .voxels import patch_in
 
 
 @dataclass
@@ -85,9 +86,7 @@ class Expert:
         for i, prob in enumerate(problems):
             di = d[i]
             for sdf, lo, hi in prob.obstacles.patches:
-                inside = ((w[i] >= lo) & (w[i] <= hi)).all(-1)
-                if inside.any():
-                    di = torch.where(inside, sdf.query(w[i]), di)
+                di = patch_in(di, w[i], sdf, lo, hi)
             c = chomp_hinge(di, eps)
             if prob.target is not None:
                 c = c + chomp_hinge(prob.target[0](w[i]), torch.full_like(eps, cfg.target_margin))

@@ -34,14 +34,27 @@ class ObjectSDF:
         frame = GridFrame.covering(lo - margin, hi + margin, pitch)
         count, _ = rasterize(frame, [Part("o", "object", m) for m in spec.parts])
         self.sdf = occupancy_sdf(frame, count > 0)
+        values = self.sdf.values
+        faces = [values[0], values[-1], values[:, 0], values[:, -1], values[:, :, 0], values[:, :, -1]]
+        self.boundary_min = float(min(f.min() for f in faces))  # about the margin: no point of the object nearby
 
     def query(self, points: torch.Tensor) -> torch.Tensor:
         return self.sdf.query(points)
 
     def query_world(self, points: torch.Tensor, pose: np.ndarray) -> torch.Tensor:
-        """Distances for world points (..., 3) with the object at world ``pose`` (4, 4)."""
+        """Distances for world points (..., 3) with the object at world ``pose`` (4, 4).
+
+        Exact inside the grid's box (the object + ``margin``); beyond it the lower bound
+        ``boundary_min`` + distance to the box, so only the few points near the object are interpolated.
+        """
         inv = torch.as_tensor(np.linalg.inv(pose), dtype=points.dtype)
-        return self.sdf.query(points @ inv[:3, :3].T + inv[:3, 3])
+        local = points @ inv[:3, :3].T + inv[:3, 3]
+        lo, hi = self.sdf.lower.to(local.dtype), self.sdf.upper.to(local.dtype)
+        distance = torch.linalg.vector_norm(local - torch.maximum(torch.minimum(local, hi), lo), dim=-1) + self.boundary_min
+        near = ((local >= lo) & (local <= hi)).all(-1).nonzero(as_tuple=True)
+        if near[0].numel() == 0:
+            return distance
+        return distance.index_put(near, self.sdf.query(local[near]))
 
 
 @lru_cache(maxsize=256)

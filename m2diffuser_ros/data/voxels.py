@@ -119,10 +119,16 @@ class CompositeSDF:
         """Signed distances (...) for world points (..., 3)."""
         d = self.base.query(points)
         for sdf, lo, hi in self.patches:
-            inside = ((points >= lo.to(points)) & (points <= hi.to(points))).all(-1)
-            if inside.any():
-                d = torch.where(inside, sdf.query(points), d)
+            d = patch_in(d, points, sdf, lo, hi)
         return d
+
+
+def patch_in(distance: torch.Tensor, points: torch.Tensor, sdf: SceneSDF, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
+    """distance (...) with the values of ``sdf`` at the points (..., 3) inside lo..hi (only those are queried)."""
+    inside = ((points >= lo.to(points)) & (points <= hi.to(points))).all(-1).nonzero(as_tuple=True)
+    if inside[0].numel() == 0:
+        return distance
+    return distance.index_put(inside, sdf.query(points[inside]))
 
 
 @dataclass
