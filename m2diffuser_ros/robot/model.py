@@ -356,10 +356,10 @@ class RobotModel:
         with torch.no_grad():
             c = transform_points_per_frame(flat, local, frames, self._frame_runs("spheres", lambda: self._spheres[2]))  # (L, S, 3)
             c = c - c.mean(-2, keepdim=True)
-            norms = (c * c).sum(-1)
-            gram = torch.baddbmm(norms[:, :, None] + norms[:, None, :], c, c.transpose(1, 2), alpha=-2.0)
-            screen = gram.reshape(-1, count * count).index_select(1, first * count + second).clamp_min_(0.0).sqrt_()
-            screen -= radii[first] + radii[second]  # (L, P)
+            norms = (c * c).sum(-1)  # (L, S); |c_i - c_j|² = n_i + n_j - 2 c_i·c_j, the dots from one bmm
+            dots = torch.bmm(c, c.transpose(1, 2)).reshape(-1, count * count).index_select(1, first * count + second)
+            screen = (norms.index_select(1, first) + norms.index_select(1, second)).sub_(dots, alpha=2.0)
+            screen = screen.clamp_min_(0.0).sqrt_().sub_(radii[first] + radii[second])  # (L, P)
         rows, active = torch.nonzero(screen < margin + 1e-4, as_tuple=True)
         i, j = first[active], second[active]
 
