@@ -235,13 +235,16 @@ class RobotModel:
         """(count, 3) gripper surface points in the TCP frame with the fingers ``opening`` apart."""
         if not 0.0 <= opening <= GRIPPER_MAX_OPENING:
             raise ValueError(f"gripper opening must be in [0, {GRIPPER_MAX_OPENING}] m, got {opening}")
-        prims = [p for p, _ in self._gripper_primitives_tcp]
-        signs = np.array([s for _, s in self._gripper_primitives_tcp])
-        pts, owner = sample_link_surface_points(prims, count, self.config.seed if seed is None else seed)
-        shift = (opening - GRIPPER_MAX_OPENING) / 2.0
-        pts = pts.copy()
-        pts[:, 1] += signs[owner] * shift
-        return pts
+        key = ("gripper", count, float(opening), self.config.seed if seed is None else seed)
+        if key not in self._surface_cache:  # sampled once: the guidance asks for them at every step
+            prims = [p for p, _ in self._gripper_primitives_tcp]
+            signs = np.array([s for _, s in self._gripper_primitives_tcp])
+            pts, owner = sample_link_surface_points(prims, count, key[3])
+            pts = pts.copy()
+            pts[:, 1] += signs[owner] * (opening - GRIPPER_MAX_OPENING) / 2.0
+            with self._lock:
+                self._surface_cache[key] = pts
+        return self._surface_cache[key].copy()
 
     def gripper_points_at_pose(self, tcp_pose: torch.Tensor, count: int = 512, opening: float = GRIPPER_MAX_OPENING) -> torch.Tensor:
         """Gripper points for TCP poses (..., 4, 4) -> (..., count, 3), e.g. to render a goal."""
