@@ -15,7 +15,7 @@ guidance:
   scale_type: constant  # constant | variance (Eq. 9: mu + Sigma g)
   min_variance: 0.0
   surface_points: 64    # robot points per waypoint for the guidance and polish costs (validity uses 1024)
-  collision: {weight: 1.0, margin: 0.03, active_below: 10}
+  collision: {weight: 1.0, margin: 0.03, active_below: 10, held_points: 64, held_margin: 0.015}  # held_*: placement, the held object at every waypoint but the last
   smoothness: {weight: 2.0, base_weight: 1.0, arm_weight: 1.0, active_below: 10}
   joint_limits: {weight: 10.0, margin: 0.02, active_below: 10}
   step_limits: {weight: 10.0, active_below: 10}
@@ -39,6 +39,8 @@ polish:                 # trajectory optimisation after sampling (planner/polish
 validity:
   surface_points: 1024
   collision_tolerance: -0.01  # m; negative: a clearance of 1 cm to the scan SDF is required (the scan sees surfaces only: thin objects have no inside)
+  held_points: 256            # placement: the held object's points, checked at every waypoint but the last
+  held_collision_tolerance: -0.005  # m; the object is lowered close to its support, so a smaller clearance than the robot's
   goal_position_m: 0.04
   goal_orientation_deg: 20.0
   grasp_position_m: 0.03

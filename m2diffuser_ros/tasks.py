@@ -126,6 +126,12 @@ class PlaceTask:
     target_box: TargetBox
     type: TaskType = field(default=TaskType.PLACE, init=False)
 
+    def points_in_tcp(self, count: int) -> np.ndarray:
+        """(M, 3) held-object points (every k-th of object_points, M <= count) in the TCP frame."""
+        pts = self.object_points[:: max(1, len(self.object_points) // count)][:count].astype(np.float64)
+        tcp_from_object = np.linalg.inv(self.object_from_tcp)
+        return pts @ tcp_from_object[:3, :3].T + tcp_from_object[:3, 3]
+
     def __post_init__(self):
         if not self.object_id:
             raise ValueError("object_id must be a non-empty string")

@@ -203,3 +203,26 @@ def test_paired_goal_energy_weighs_orientation_more_than_chamfer(robot, q_home):
     assert paired > 2 * chamfer > 0
     with pytest.raises(ValueError, match="mode"):
         GoalEnergy(mode="nearest")
+
+
+def test_collision_cost_keeps_the_held_object_out_of_the_scene(robot, q_home):
+    """Placement: the held object (below the TCP) is an obstacle-checked body at every waypoint but the last."""
+    task = place_task(robot, q_home)
+    traj = straight(q_home, q_home + 0.05)
+    tcp = robot.tcp_pose(traj[0]).detach()
+    held = task.points_in_tcp(64) @ tcp[0, :3, :3].numpy().T + tcp[0, :3, 3].numpy()  # at waypoint 0
+    lowest = held[held[:, 2].argmin()]
+    bump = SimpleNamespace(sdf=SphereSDF((lowest - [0.0, 0.0, 0.03]).tolist(), 0.035))  # touches the object only
+    kin = TrajectoryKinematics.compute(robot, traj, 64)
+    robot_only = CollisionCost(margin=0.005, held_points=0)
+    assert robot_only(kin, bump, task).value.item() == 0.0, "the robot itself is clear of the bump"
+    term = CollisionCost(margin=0.005, held_points=64, held_margin=0.015)
+    value = term(kin, bump, task)
+    assert value.value.item() > 0.0 and value.diagnostics["held_min_distance_m"].item() < 0.0
+    fd_check(term, robot, traj, bump, task)
+    ends_there = traj.clone()
+    ends_there[0, :-1] = q_home + torch.tensor([0.6, 0, 0, 0, 0, 0, 0, 0, 0, 0], dtype=torch.float64)
+    ends_there[0, -1] = q_home  # only the last waypoint, where the object rests on its support, is at the bump
+    assert term(TrajectoryKinematics.compute(robot, ends_there, 64), bump, task).value.item() == 0.0
+    with pytest.raises(ValueError, match="held"):
+        CollisionCost(held_points=-1)

@@ -143,3 +143,32 @@ def test_grasp_last_waypoint_is_checked_against_the_contact_field(planner, free_
     observed = SimpleNamespace(**vars(free_observation), contact_field=lambda: support)
     report = check_candidates(robot, traj, observed, task, config)[0]
     assert not report.valid and "scene collision" in report.reason() and "waypoint 49" in report.reason()
+
+
+def test_placement_validity_checks_the_held_object_but_not_where_it_rests(planner, free_observation):
+    from m2diffuser_ros.planner.validity import check_candidates
+    from m2diffuser_ros.tasks import PlaceTask, TargetBox
+
+    robot, q = planner.robot, home_configuration(torch.float64)
+    object_from_tcp = np.eye(4)
+    object_from_tcp[2, 3] = 0.05  # the TCP 5 cm above the object's base
+    points = np.random.default_rng(0).uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.1], (200, 3))
+    tcp = robot.tcp_pose(q).numpy()
+    obj = tcp @ np.linalg.inv(object_from_tcp)
+    task = PlaceTask("box", object_from_tcp, points, np.array([0.06, 0.06, 0.1]), points[:50] @ obj[:3, :3].T + obj[:3, 3],
+                     TargetBox(obj[:3, 3], np.array([0.06, 0.06, 0.0]), 0.0))
+    lowest = (task.points_in_tcp(256) @ tcp[:3, :3].T + tcp[:3, 3]).min(0)[2]
+    centre = torch.tensor([*obj[:2, 3], lowest - 0.03], dtype=torch.float32)
+    bump = SimpleNamespace(**{**vars(free_observation), "sdf": SimpleNamespace(
+        query=lambda p: torch.minimum(free_observation.sdf.query(p), (p - centre.to(p)).norm(dim=-1) - 0.035))})
+    config = replace(planner.config.validity, surface_points=256)
+    through = torch.as_tensor(q, dtype=torch.float32).repeat(1, 50, 1)  # the object sits in the bump throughout
+    report = check_candidates(robot, through, bump, task, config)[0]
+    held = [v for v in report.violations if v.constraint == "held_collision"]
+    assert held and held[0].waypoint == 0 and "held object in the scene" in held[0].message, report.reason()
+    opened = check_candidates(robot, through, bump, task, replace(config, held_collision_tolerance=100.0))[0]
+    assert not [v for v in opened.violations if v.constraint == "held_collision"]
+    arrives = through.clone()
+    arrives[:, :-1, 0] -= 0.6  # only the last waypoint puts the object down there
+    report = check_candidates(robot, arrives, bump, task, config)[0]
+    assert not [v for v in report.violations if v.constraint == "held_collision"], report.reason()

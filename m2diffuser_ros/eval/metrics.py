@@ -110,9 +110,7 @@ def collision_depths(robot: RobotModel, q: torch.Tensor, model: CollisionModel, 
 
 def _held_points(task: PlaceTask, count: int, dtype) -> torch.Tensor:
     """(M, 3) held-object points in the TCP frame (object_points are in the object frame)."""
-    pts = task.object_points[:: max(1, len(task.object_points) // count)][:count].astype(np.float64)
-    tcp_from_object = np.linalg.inv(task.object_from_tcp)
-    return torch.as_tensor(pts @ tcp_from_object[:3, :3].T + tcp_from_object[:3, 3], dtype=dtype)
+    return torch.as_tensor(task.points_in_tcp(count), dtype=dtype)
 
 
 def self_collision_depth(robot: RobotModel, q: torch.Tensor) -> np.ndarray:

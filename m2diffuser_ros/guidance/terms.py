@@ -87,6 +87,9 @@ class CollisionCost(WeightedTerm):
     support is near a grasp; None: margin).
     floor_height: the crop removes the floor from the scan, so the floor plane z = floor_height of
     the base frame is added as an obstacle for every point off the base body (None: no floor).
+    held_points: placement: this many points of the held object (``PlaceTask.points_in_tcp``), carried by
+    the TCP, keep ``held_margin`` from the scene and the floor at every waypoint but the last, where the
+    object rests on its support (0: not checked).
     """
 
     margin: float = 0.03
@@ -94,13 +97,17 @@ class CollisionCost(WeightedTerm):
     floor_height: float | None = 0.0
     target_margin: float | None = 0.005
     contact_margin: float | None = None
+    held_points: int = 64
+    held_margin: float = 0.015
     name: str = "collision"
 
     def __post_init__(self):
-        for name in ("margin", "target_margin", "contact_margin"):
+        for name in ("margin", "target_margin", "contact_margin", "held_margin"):
             value = getattr(self, name)
             if value is not None and not value > 0:
                 raise ValueError(f"CollisionCost.{name} must be > 0 (None: see the docstring), got {value}")
+        if self.held_points < 0:
+            raise ValueError(f"CollisionCost.held_points must be >= 0, got {self.held_points}")
 
     def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
         pts = kin.surface
@@ -122,7 +129,21 @@ class CollisionCost(WeightedTerm):
             d = torch.cat([d, d_last], 1)
             return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
         cost = chomp_hinge(d, self.margin).sum((-1, -2))
-        return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
+        diagnostics = {"min_distance_m": d.detach().flatten(1).min(-1).values}
+        if isinstance(task, PlaceTask) and self.held_points and kin.q.shape[1] > 1:
+            d_held = held_object_distance(observation.sdf, kin.tcp[:, :-1], task, self.held_points, self.floor_height)
+            cost = cost + chomp_hinge(d_held, self.held_margin).sum((-1, -2))
+            diagnostics["held_min_distance_m"] = d_held.detach().flatten(1).min(-1).values
+        return TermValue(cost, diagnostics)
+
+
+def held_object_distance(sdf, tcp: torch.Tensor, task: PlaceTask, count: int, floor_height: float | None) -> torch.Tensor:
+    """Signed distance (..., M) of the held object's points, carried by TCP poses (..., 4, 4), to the
+    scene SDF and the floor plane z = floor_height (None: no floor)."""
+    local = torch.as_tensor(task.points_in_tcp(count), dtype=tcp.dtype, device=tcp.device)  # (M, 3)
+    points = local @ tcp[..., :3, :3].transpose(-1, -2) + tcp[..., None, :3, 3]
+    d = sdf.query(points)
+    return d if floor_height is None else torch.minimum(d, points[..., 2] - floor_height)
 
 
 @dataclass(frozen=True)

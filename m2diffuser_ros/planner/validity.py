@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..guidance.terms import gripper_box_distance, scene_distance
+from ..guidance.terms import gripper_box_distance, held_object_distance, scene_distance
 from ..robot import JOINT_NAMES, RobotModel
 from ..tasks import GoalTask, GraspTask, PlaceTask
 from .task_error import task_errors
@@ -26,10 +26,16 @@ class ValidityConfig:
     target (task.object_points, scanned) deeper than grasp_finger_depth_m in the open gripper's
     finger and palm boxes (the fingers must close around the object). Place: overlap ratio
     of the object's footprint with the target area, a band for the object's height above it and
-    place_max_tilt_deg: the largest tilt of the object's up axis (it would topple beyond it)."""
+    place_max_tilt_deg: the largest tilt of the object's up axis (it would topple beyond it).
+    held_points / held_collision_tolerance: placement: the held object's points (``PlaceTask.points_in_tcp``)
+    against the scene and the floor at every waypoint but the last (where it rests on its support), with
+    their own tolerance (negative: a clearance; it must be smaller than the robot's, the object is lowered
+    close to the support)."""
 
     surface_points: int = 1024
     collision_tolerance: float = -0.01
+    held_points: int = 256
+    held_collision_tolerance: float = -0.005
     floor_height: float | None = 0.0
     self_collision_tolerance: float = 0.0
     limit_tolerance: float = 1e-6
@@ -44,12 +50,13 @@ class ValidityConfig:
     place_max_tilt_deg: float = 15.0
 
     def __post_init__(self):
-        if self.surface_points < 1 or not abs(self.collision_tolerance) < 1e3 or self.step_limit_factor <= 0:
+        if self.surface_points < 1 or self.held_points < 1 or not abs(self.collision_tolerance) < 1e3 \
+                or not abs(self.held_collision_tolerance) < 1e3 or self.step_limit_factor <= 0:
             raise ValueError(f"invalid ValidityConfig {self}")
 
 
 # Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
-OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "self_collision_tolerance": 100.0, "limit_tolerance": 100.0,
+OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "held_collision_tolerance": 100.0, "self_collision_tolerance": 100.0, "limit_tolerance": 100.0,
                    "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
                    "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "grasp_finger_depth_m": 100.0,
                    "place_min_overlap": 0.0,
@@ -105,6 +112,11 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
         self_d = robot.self_collision_distance(q, poses=poses).cpu().numpy()
         tcp_t = robot.tcp_pose(q[:, -1])
         tcp = tcp_t.double().cpu().numpy()
+        held = None
+        if isinstance(task, PlaceTask) and q.shape[1] > 1:  # (B, H-1) the held object's clearance
+            tcp_all = robot.tcp_pose(q[:, :-1], poses=poses[:, :-1])
+            held = held_object_distance(observation.sdf, tcp_all, task, config.held_points, config.floor_height)
+            held = held.min(-1).values.cpu().numpy()
         finger_depth = None
         if isinstance(task, GraspTask):  # (B,) deepest target point inside the gripper boxes (m)
             finger_depth = (-gripper_box_distance(robot, tcp_t, task.object_points)).amax((-1, -2)).cpu().numpy()
@@ -126,6 +138,10 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
                 message = (f"scene collision: clearance {d.min() * 100:.1f} cm < the {-config.collision_tolerance * 100:g} cm "
                            f"required (first at waypoint {h})")
             v.append(Violation("collision", h, float(-d.min()), message))
+        if held is not None and (held[b] < -config.held_collision_tolerance).any():
+            h, worst = _first(held[b] < -config.held_collision_tolerance), float(held[b].min())
+            what = f"{-worst * 100:.1f} cm deep" if worst < 0 else f"clearance {worst * 100:.1f} cm < {-config.held_collision_tolerance * 100:g} cm"
+            v.append(Violation("held_collision", h, -worst, f"held object in the scene: {what} (first at waypoint {h})"))
         bad = self_d[b] < -config.self_collision_tolerance
         if bad.any():
             h = _first(bad)
