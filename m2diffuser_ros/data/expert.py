@@ -28,7 +28,6 @@ from .base_path import resample, smooth
 from .config import ExpertConfig
 from .problems import Problem
 from .validate import Validation, rotation_error_deg, validate_trajectories
-from .voxels import patch_in
 
 
 @dataclass
@@ -84,10 +83,7 @@ class Expert:
             eps[-n_held:] = 0.5 * cfg.collision_margin
         costs = []
         for i, prob in enumerate(problems):
-            di = d[i]
-            for sdf, lo, hi in prob.obstacles.patches:
-                di = patch_in(di, w[i], sdf, lo, hi)
-            c = chomp_hinge(di, eps)
+            c = chomp_hinge(prob.obstacles.patched(d[i], w[i]), eps)
             if prob.target is not None:
                 c = c + chomp_hinge(prob.target[0](w[i]), torch.full_like(eps, cfg.target_margin))
             costs.append(c.sum(-1))

@@ -117,18 +117,16 @@ class CompositeSDF:
 
     def query(self, points: torch.Tensor) -> torch.Tensor:
         """Signed distances (...) for world points (..., 3)."""
-        d = self.base.query(points)
+        return self.patched(self.base.query(points), points)
+
+    def patched(self, distance: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Base distances (...) at points (..., 3) with the patches' values where they apply (only those
+        points are queried), for callers that queried the base for a larger batch at once."""
         for sdf, lo, hi in self.patches:
-            d = patch_in(d, points, sdf, lo, hi)
-        return d
-
-
-def patch_in(distance: torch.Tensor, points: torch.Tensor, sdf: SceneSDF, lo: torch.Tensor, hi: torch.Tensor) -> torch.Tensor:
-    """distance (...) with the values of ``sdf`` at the points (..., 3) inside lo..hi (only those are queried)."""
-    inside = ((points >= lo.to(points)) & (points <= hi.to(points))).all(-1).nonzero(as_tuple=True)
-    if inside[0].numel() == 0:
+            inside = ((points >= lo.to(points)) & (points <= hi.to(points))).all(-1).nonzero(as_tuple=True)
+            if inside[0].numel():
+                distance = distance.index_put(inside, sdf.query(points[inside]))
         return distance
-    return distance.index_put(inside, sdf.query(points[inside]))
 
 
 @dataclass

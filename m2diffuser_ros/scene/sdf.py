@@ -190,17 +190,21 @@ def _box_of(box, points: np.ndarray, padding: float) -> tuple[np.ndarray, np.nda
     return lower, upper
 
 
+def cell_polynomial(c000, c100, c010, c001, c110, c101, c011, c111) -> tuple[torch.Tensor, ...]:
+    """The coefficients a0..a7 (of 1, x, y, z, xy, xz, yz, xyz) of the trilinear interpolant of a cell's corner values."""
+    return (c000, c100 - c000, c010 - c000, c001 - c000, c110 - c100 - c010 + c000,
+            c101 - c100 - c001 + c000, c011 - c010 - c001 + c000,
+            c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000)
+
+
 def trilinear_table(values: torch.Tensor) -> torch.Tensor:
     """((X-1)(Y-1)(Z-1), 8) polynomial coefficients of every cell's trilinear interpolant of values (X, Y, Z).
 
     Row order is C order over cells (i, j, k); columns a0..a7 multiply 1, x, y, z, xy, xz, yz, xyz.
     """
     v = values
-    c000, c100, c010, c001 = v[:-1, :-1, :-1], v[1:, :-1, :-1], v[:-1, 1:, :-1], v[:-1, :-1, 1:]
-    c110, c101, c011, c111 = v[1:, 1:, :-1], v[1:, :-1, 1:], v[:-1, 1:, 1:], v[1:, 1:, 1:]
-    coefficients = (c000, c100 - c000, c010 - c000, c001 - c000, c110 - c100 - c010 + c000,
-                    c101 - c100 - c001 + c000, c011 - c010 - c001 + c000,
-                    c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000)
+    coefficients = cell_polynomial(v[:-1, :-1, :-1], v[1:, :-1, :-1], v[:-1, 1:, :-1], v[:-1, :-1, 1:],
+                                   v[1:, 1:, :-1], v[1:, :-1, 1:], v[:-1, 1:, 1:], v[1:, 1:, 1:])
     return torch.stack(coefficients, -1).reshape(-1, 8).contiguous()
 
 
@@ -267,10 +271,7 @@ def corner_query(points: torch.Tensor, flat_values: torch.Tensor, offset: torch.
     u, clamped, cell, x, y, z = _cell_coordinates(points, offset, inv_voxel, last)
     base = (cell.to(torch.int64) * vertex_strides).sum(-1)
     corners = flat_values.index_select(0, (base[:, None] + corner_offsets).reshape(-1)).view(-1, 8)
-    c000, c100, c010, c001, c110, c101, c011, c111 = corners.unbind(-1)
-    coefficients = (c000, c100 - c000, c010 - c000, c001 - c000, c110 - c100 - c010 + c000,
-                    c101 - c100 - c001 + c000, c011 - c010 - c001 + c000,
-                    c111 - c110 - c101 - c011 + c100 + c010 + c001 - c000)
+    coefficients = cell_polynomial(*corners.unbind(-1))
     return _interpolate(points, u, clamped, last, x, y, z, coefficients, inv_voxel, voxel_size, with_gradient)
 
 
@@ -313,7 +314,10 @@ class SceneSDF:
         self._grid = values.permute(2, 1, 0).contiguous()[None, None]  # (1, 1, Z, Y, X), flat index x + X·(y + Y·z)
         self.origin = origin
         self._upper = origin + (torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1) * voxel_size
+        self._last = torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1  # (3,) last voxel index
+        self._table_offset = -origin / self.voxel_size  # voxel coordinates of the base frame's origin
         self._table: torch.Tensor | None = None  # built on the first query (trilinear_table)
+        self._table_fits: bool | None = None  # None: not decided yet; False: too large, corner_query instead
         self._corners: tuple[torch.Tensor, torch.Tensor] | None = None  # corner_query's layout, without a table
         self._copies: dict[tuple[torch.device, torch.dtype], SceneSDF] = {}
 
@@ -461,15 +465,14 @@ class SceneSDF:
 
     def _coefficient_table(self) -> torch.Tensor | None:
         """The (cells, 8) table, built once; None when it would pass TABLE_MAX_BYTES."""
-        if self._table is None:
+        if self._table_fits is None:
             shape = self.shape
-            self._last = torch.tensor(shape, dtype=self.dtype, device=self.device) - 1
-            self._table_offset = -self.origin / self.voxel_size
             cells = (shape[0] - 1) * (shape[1] - 1) * (shape[2] - 1)
-            if cells * 8 * self._grid.element_size() > TABLE_MAX_BYTES:
-                return None
-            if self.dtype == torch.float32 and cells >= 2**24:
-                return None  # cell numbers computed in float32 would not be exact
+            # a float32 table also needs cell numbers below 2**24 to compute them exactly
+            self._table_fits = cells * 8 * self._grid.element_size() <= TABLE_MAX_BYTES and not (
+                self.dtype == torch.float32 and cells >= 2**24)
+        if self._table is None and self._table_fits:
+            shape = self.shape
             self._table = trilinear_table(self.values)
             self._strides = torch.tensor([(shape[1] - 1) * (shape[2] - 1), shape[2] - 1, 1], dtype=self.dtype,
                                          device=self.device)
