@@ -21,6 +21,7 @@ tasks:
 expert:
   horizon: 50
   ik_seeds: 48
+  ik_first_round_seeds: 16   # first IK round for every problem; the other 32 seeds only for the unsolved ones
   ik_iterations: 40
   traj_iterations: 110
   collision_points: 64

@@ -5,7 +5,7 @@ method: guided          # guided | unguided | langevin
 start: q0               # q0: start from the forward-diffused trajectory resting at q0; noise: N(0, I) (the paper)
 seed: 0
 device: cpu
-threads: 1             # torch threads; 1 avoids oversubscription on shared 2-core CPUs (0: torch default)
+threads: 2             # torch threads: both cores of the 2-core CPU (the network gains ~1.4x); 1 when planners share the CPU (0: torch default)
 guidance:
   enabled: true
   inner_steps: 1        # guided updates per denoising step (the paper's code: 2; 1 with twice the step is as good with the polish, 2.5x faster)

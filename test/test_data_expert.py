@@ -78,3 +78,31 @@ def test_validation_rejects_broken_trajectories(robot, solved):
     crash[-10:, :2] = r.trajectory[-1, :2] + 0.6 * (p.goals[r.goal_index][:2, 3] - r.trajectory[-1, :2])
     v = check(crash)
     assert not v.ok
+
+
+@pytest.mark.slow
+def test_second_ik_round_runs_only_for_unsolved_problems(robot, solved, monkeypatch):
+    from dataclasses import replace
+
+    problems, _, cfg = solved
+    expert = Expert(robot, replace(cfg.expert, ik_seeds=8, ik_first_round_seeds=2, ik_iterations=4,
+                                   ik_refine_iterations=1), seed=0)
+    calls, original = [], Expert._ik_candidates
+
+    def spy(self, probs, seeds, q0):
+        out = original(self, probs, seeds, q0)
+        calls.append((len(probs), seeds, int(out[3].any(-1).sum())))
+        return out
+
+    monkeypatch.setattr(Expert, "_ik_candidates", spy)
+    q_goal, q_pre, goal_index, ok = expert.solve_ik(problems)
+    assert calls[0][:2] == (len(problems), 2)
+    unsolved = len(problems) - calls[0][2]
+    if unsolved:  # the second round: the 6 remaining seeds, for exactly the problems round one left unsolved
+        assert calls[1][:2] == (unsolved, 6) and len(calls) == 2
+    else:
+        assert len(calls) == 1
+    assert q_goal.shape == q_pre.shape == (len(problems), 10) and ok.shape == goal_index.shape == (len(problems),)
+    assert int(ok.sum()) == calls[0][2] + (calls[1][2] if len(calls) > 1 else 0)
+    with pytest.raises(ValueError, match="ik_first_round_seeds"):
+        replace(cfg.expert, ik_first_round_seeds=49)

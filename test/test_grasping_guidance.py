@@ -44,9 +44,9 @@ def trajectories(n=3, horizon=5, seed=0):
 
 def test_grasp_energy_selected_in_config():
     cfg = GuidanceConfig()
-    assert cfg.grasp_energy == "analytic" and isinstance(cfg.terms_for(TaskType.GRASP)[0], AnalyticGraspEnergy)
+    assert cfg.grasp_energy == "analytic" and isinstance(cfg.terms_for(TaskType.GRASP)[-1], AnalyticGraspEnergy)
     learned = replace(cfg, grasp_energy="learned")
-    assert isinstance(learned.terms_for(TaskType.GRASP)[0], LearnedGraspEnergy)
+    assert isinstance(learned.terms_for(TaskType.GRASP)[-1], LearnedGraspEnergy)
     assert learned.terms_for(TaskType.GOAL) == cfg.terms_for(TaskType.GOAL)
     with pytest.raises(ValueError, match="grasp_energy"):
         GuidanceConfig(grasp_energy="neural")

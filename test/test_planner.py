@@ -1,6 +1,7 @@
 """MotionPlanner mechanics with a small untrained network (quality is measured elsewhere):
 q0 kept exactly, seeds reproduce plans, failures come back as reasons, bad input raises."""
 
+import json
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -172,3 +173,21 @@ def test_placement_validity_checks_the_held_object_but_not_where_it_rests(planne
     arrives[:, :-1, 0] -= 0.6  # only the last waypoint puts the object down there
     report = check_candidates(robot, arrives, bump, task, config)[0]
     assert not [v for v in report.violations if v.constraint == "held_collision"], report.reason()
+
+
+@pytest.mark.slow
+def test_plan_benchmark_reports_json_with_the_requested_threads(capsys):
+    """``m2diffuser-bench plan --threads 1`` times its three variants on one torch thread (the planner
+    sets torch's threads from its config, so the flag must reach the config)."""
+    from m2diffuser_ros.cli.bench import main
+
+    previous = torch.get_num_threads()
+    try:
+        assert main(["plan", "--threads", "1", "--repeats", "1"]) == 0
+    finally:
+        torch.set_num_threads(previous)
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["benchmark"] == "plan" and result["threads"] == 1 and result["candidates"] == 8
+    assert 0 < result["median_unguided_s"] < result["median_guided_s"]
+    assert result["guided_over_unguided"] == pytest.approx(result["median_guided_s"] / result["median_unguided_s"], rel=1e-2)
+    assert set(result["guided_phases_s"]) >= {"scene_encoding", "denoising", "guidance", "polish", "selection"}

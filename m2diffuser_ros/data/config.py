@@ -79,6 +79,7 @@ class ExpertConfig:
 
     horizon: int = 50
     ik_seeds: int = 48
+    ik_first_round_seeds: int = 16
     ik_iterations: int = 40
     ik_lr: float = 0.05
     ik_refine_iterations: int = 12
@@ -113,6 +114,8 @@ class ExpertConfig:
                   traj_iterations=self.traj_iterations, collision_points=self.collision_points,
                   dense_points=self.dense_points, goal_position_tol=self.goal_position_tol,
                   goal_rotation_tol_deg=self.goal_rotation_tol_deg)
+        if not 0 <= self.ik_first_round_seeds <= self.ik_seeds:
+            raise ValueError(f"ExpertConfig.ik_first_round_seeds must be in [0, ik_seeds], got {self.ik_first_round_seeds}")
         if not 0 < self.step_slack <= 1:
             raise ValueError(f"ExpertConfig.step_slack must be in (0, 1], got {self.step_slack}")
 

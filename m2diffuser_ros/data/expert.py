@@ -176,13 +176,10 @@ class Expert:
             x = torch.minimum(torch.maximum(x + step, lo + 1e-3), hi - 1e-3)
         return x.float().reshape(P, S, 10)
 
-    def solve_ik(self, problems: list[Problem], approach_distance: float = 0.1, q0: torch.Tensor | None = None):
-        """Per problem: best goal configuration (P, 10), pre-goal configuration (P, 10), the goal index
-        (P,) it reaches and whether that IK solution met the tolerances (P,) bool."""
-        cfg, S = self.cfg, self.cfg.ik_seeds
-        P = len(problems)
-        if q0 is None:
-            q0 = torch.as_tensor(np.stack([p.q0 for p in problems]), dtype=torch.float32)
+    def _ik_candidates(self, problems: list[Problem], S: int, q0: torch.Tensor):
+        """S IK seeds per problem -> configurations (P, S, 10), goals (P, S, 4, 4), goal indices (P, S),
+        whether each met the tolerances (P, S) and a score to minimise (P, S)."""
+        cfg, P = self.cfg, len(problems)
         idx = torch.stack([torch.randint(len(p.goals), (S,), generator=self.gen) for p in problems])
         goals = torch.stack([torch.as_tensor(p.goals, dtype=torch.float32)[i] for p, i in zip(problems, idx)])
         g = goals[..., :3, 3]
@@ -215,16 +212,40 @@ class Expert:
         ok = self._goal_ok(q, goals) & self._limits_ok(q) & free
         # prefer clear, short solutions: clearance up to 5 cm, then distance from the start
         score = -10 * clr.clamp(max=0.05) + 0.05 * (q - q0[:, None]).norm(dim=-1) + 1e6 * (~ok)
-        best = score.argmin(-1)
+        return q, goals, idx, ok, score
+
+    def solve_ik(self, problems: list[Problem], approach_distance: float = 0.1, q0: torch.Tensor | None = None):
+        """Per problem: best goal configuration (P, 10), pre-goal configuration (P, 10), the goal index
+        (P,) it reaches and whether that IK solution met the tolerances (P,) bool.
+
+        Two rounds: ``ik_first_round_seeds`` seeds for every problem, then the rest of ``ik_seeds`` only
+        for the problems the first round left without a solution (0: all seeds in one round)."""
+        cfg = self.cfg
+        P = len(problems)
+        if q0 is None:
+            q0 = torch.as_tensor(np.stack([p.q0 for p in problems]), dtype=torch.float32)
+        first = cfg.ik_first_round_seeds if 0 < cfg.ik_first_round_seeds < cfg.ik_seeds else cfg.ik_seeds
+        q, goals, idx, ok, score = self._ik_candidates(problems, first, q0)
         ar = torch.arange(P)
-        q_goal, goal_best = q[ar, best], goals[ar, best]
-        retreat = torch.stack([torch.as_tensor(p.retreat, dtype=torch.float32)[int(i[b])]
-                               for p, i, b in zip(problems, idx, best)])
+        best = score.argmin(-1)
+        q, goals, idx, ok, score = q[ar, best], goals[ar, best], idx[ar, best], ok[ar, best], score[ar, best]
+        retry = torch.nonzero(~ok).flatten()
+        if len(retry) and first < cfg.ik_seeds:
+            r = retry.tolist()
+            q2, goals2, idx2, ok2, score2 = self._ik_candidates([problems[i] for i in r], cfg.ik_seeds - first, q0[retry])
+            b2 = score2.argmin(-1)
+            a2 = torch.arange(len(r))
+            better = score2[a2, b2] < score[retry]
+            take = retry[better]
+            q[take], goals[take] = q2[a2, b2][better], goals2[a2, b2][better]
+            idx[take], ok[take] = idx2[a2, b2][better], ok2[a2, b2][better]
+        q_goal, goal_best = q, goals
+        retreat = torch.stack([torch.as_tensor(p.retreat, dtype=torch.float32)[int(i)] for p, i in zip(problems, idx)])
         pre = goal_best.clone()
         pre[:, :3, 3] += approach_distance * retreat
         q_pre, _ = self._ik(problems, pre[:, None], q_goal[:, None], cfg.ik_iterations // 4)
         q_pre = self.refine(problems, q_pre, pre[:, None], iterations=6)
-        return q_goal, q_pre[:, 0], idx[ar, best].numpy(), ok[ar, best].numpy()
+        return q_goal, q_pre[:, 0], idx.numpy(), ok.numpy()
 
     def _goal_ok(self, q, goals) -> torch.Tensor:
         T = self.robot.tcp_pose(q)

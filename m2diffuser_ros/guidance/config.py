@@ -74,5 +74,6 @@ class GuidanceConfig:
                 int(TaskType.PLACE): self.place}
 
     def terms_for(self, task_type: int) -> tuple:
-        """All weighted terms acting for one task type (energy first)."""
-        return (self.energies()[int(task_type)],) + self.costs()
+        """All weighted terms acting for one task type, the energy last: it then takes the TCP pose from
+        the costs' FK of the whole trajectory instead of a second FK of the last waypoint."""
+        return self.costs() + (self.energies()[int(task_type)],)

@@ -29,9 +29,13 @@ class TrajectoryKinematics:
     _cache: dict = field(default_factory=dict, repr=False)
 
     @classmethod
-    def compute(cls, robot: RobotModel, q: torch.Tensor, surface_points: int,
-                step_index: int | None = None) -> TrajectoryKinematics:
-        return cls(q=q, robot=robot, surface_points=surface_points, step_index=step_index)
+    def compute(cls, robot: RobotModel, q: torch.Tensor, surface_points: int, step_index: int | None = None,
+                poses: torch.Tensor | None = None) -> TrajectoryKinematics:
+        """poses: the frame poses (B, H, F, 4, 4) of q when they are already known (not recomputed)."""
+        kin = cls(q=q, robot=robot, surface_points=surface_points, step_index=step_index)
+        if poses is not None:
+            kin._cache["poses"] = poses
+        return kin
 
     def cached(self, key: str, fn):
         """Memoise a derived tensor (e.g. self-collision distances) for this step."""

@@ -8,6 +8,8 @@ import statistics
 import time
 from dataclasses import replace
 
+import torch
+
 from ..robot import RobotModel, home_configuration
 from .bundled import goal_problem
 from .defaults import DEFAULT_CHECKPOINT, default_planner_config, resolve_checkpoint
@@ -17,11 +19,13 @@ from .motion_planner import MotionPlanner
 def run(args) -> dict:
     robot = RobotModel()
     config = replace(default_planner_config(), device=args.device)
-    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)
+    if getattr(args, "threads", 0):
+        config = replace(config, threads=args.threads)  # the planner sets torch's threads from its config
+    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)  # sets the threads
     task, obs = goal_problem(robot)
     q0 = home_configuration().numpy()
     repeats = max(1, min(args.repeats, 10))
-    out = {"benchmark": "plan", "device": args.device, "candidates": config.num_candidates,
+    out = {"benchmark": "plan", "device": args.device, "threads": torch.get_num_threads(), "candidates": config.num_candidates,
            "refine_steps": config.guidance.refine_steps, "repeats": repeats}
     variants = {"unguided": replace(config, method="unguided", polish=replace(config.polish, enabled=False)),
                 "guided_raw": replace(config, polish=replace(config.polish, enabled=False)),

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import torch
 
 from ..guidance.config import GuidanceConfig
-from ..guidance.objective import evaluate_terms, weighted_total
+from ..guidance.objective import weighted_total
 from ..guidance.state import TrajectoryKinematics
 from ..guidance.terms import pose_distance_sq
 from ..robot import RobotModel
@@ -109,12 +109,14 @@ def _end_schedule(config: PolishConfig, i: int) -> float:
 
 
 def _end_objective(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, last: torch.Tensor,
-                   observation, task) -> torch.Tensor:
-    """Weighted task error + joint-limit + collision cost (B,) of last waypoints (B, D)."""
+                   observation, task, poses: torch.Tensor | None = None) -> torch.Tensor:
+    """Weighted task error + joint-limit + collision cost (B,) of last waypoints (B, D); poses: their
+    frame poses (B, F, 4, 4) when already computed."""
     energy = guidance.energies()[int(task.type)]
     pose_target = isinstance(task, GoalTask)
     terms = (guidance.joint_limits, guidance.collision) + (() if pose_target else (energy,))
-    kin = TrajectoryKinematics.compute(robot, last[:, None], config.end_surface_points)
+    kin = TrajectoryKinematics.compute(robot, last[:, None], config.end_surface_points,
+                                       poses=None if poses is None else poses[:, None])
     total, _ = weighted_total(terms, kin, observation, task)
     if pose_target:
         total = total + energy.weight * goal_pose_error(kin.final_tcp, task.goal_pose, config.rotation_weight)
@@ -145,9 +147,10 @@ def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q:
         optimizer = torch.optim.Adam([moving], lr=config.trajectory_learning_rate)
         for _ in range(config.trajectory_iterations):
             optimizer.zero_grad()
-            costs, _ = evaluate_terms(guidance.costs(), robot, torch.cat([q[:, :1], moving], 1), observation, task,
-                                      guidance.surface_points)
-            (costs + _end_objective(robot, guidance, config, moving[:, -1], observation, task)).sum().backward()
+            kin = TrajectoryKinematics.compute(robot, torch.cat([q[:, :1], moving], 1), guidance.surface_points)
+            costs, _ = weighted_total(guidance.costs(), kin, observation, task)
+            end = _end_objective(robot, guidance, config, moving[:, -1], observation, task, poses=kin.poses[:, -1])
+            (costs + end).sum().backward()
             optimizer.step()
         q = torch.cat([q[:, :1], moving.detach()], 1)
     step_limits = robot.step_limits(q.dtype, q.device)
