@@ -230,22 +230,19 @@ class Expert:
         best = score.argmin(-1)
         q, goals, idx, ok, score = q[ar, best], goals[ar, best], idx[ar, best], ok[ar, best], score[ar, best]
         retry = torch.nonzero(~ok).flatten()
-        if len(retry) and first < cfg.ik_seeds:
-            r = retry.tolist()
-            q2, goals2, idx2, ok2, score2 = self._ik_candidates([problems[i] for i in r], cfg.ik_seeds - first, q0[retry])
-            b2 = score2.argmin(-1)
-            a2 = torch.arange(len(r))
-            better = score2[a2, b2] < score[retry]
-            take = retry[better]
-            q[take], goals[take] = q2[a2, b2][better], goals2[a2, b2][better]
-            idx[take], ok[take] = idx2[a2, b2][better], ok2[a2, b2][better]
-        q_goal, goal_best = q, goals
+        if len(retry) and first < cfg.ik_seeds:  # the other seeds, for the unsolved problems only
+            q2, goals2, idx2, ok2, score2 = self._ik_candidates([problems[i] for i in retry.tolist()],
+                                                                cfg.ik_seeds - first, q0[retry])
+            rows, best2 = torch.arange(len(retry)), score2.argmin(-1)
+            better = score2[rows, best2] < score[retry]
+            take, rows, best2 = retry[better], rows[better], best2[better]
+            q[take], goals[take], idx[take], ok[take] = q2[rows, best2], goals2[rows, best2], idx2[rows, best2], ok2[rows, best2]
         retreat = torch.stack([torch.as_tensor(p.retreat, dtype=torch.float32)[int(i)] for p, i in zip(problems, idx)])
-        pre = goal_best.clone()
+        pre = goals.clone()
         pre[:, :3, 3] += approach_distance * retreat
-        q_pre, _ = self._ik(problems, pre[:, None], q_goal[:, None], cfg.ik_iterations // 4)
+        q_pre, _ = self._ik(problems, pre[:, None], q[:, None], cfg.ik_iterations // 4)
         q_pre = self.refine(problems, q_pre, pre[:, None], iterations=6)
-        return q_goal, q_pre[:, 0], idx.numpy(), ok.numpy()
+        return q, q_pre[:, 0], idx.numpy(), ok.numpy()
 
     def _goal_ok(self, q, goals) -> torch.Tensor:
         T = self.robot.tcp_pose(q)
