@@ -1,7 +1,8 @@
 """Demo step (the default main job of ``m2diffuser-demo``): offline replay of the bundled bags.
 
-One small bag per task type is shipped in ``m2diffuser_ros/assets/bags/`` (recorded with
-``m2diffuser-record`` from the first task of test set one; 30 000 labelled points each). Each is
+One bag per task type is shipped in ``m2diffuser_ros/assets/bags/`` (recorded with
+``m2diffuser-record`` from the first task of test set one, with the whole scan: 120-180 thousand labelled
+points each; a bag subsampled to 30 000 points blurs the scan SDF enough to fail clearance checks). Each is
 replayed through the shipped model exactly as planner_node would plan it; the plans bag, the
 metrics table and the plots go to ``runs/demo_replay/<task>/``. No ROS graph is needed.
 """
