@@ -106,3 +106,22 @@ def test_second_ik_round_runs_only_for_unsolved_problems(robot, solved, monkeypa
     assert int(ok.sum()) == calls[0][2] + (calls[1][2] if len(calls) > 1 else 0)
     with pytest.raises(ValueError, match="ik_first_round_seeds"):
         replace(cfg.expert, ik_first_round_seeds=49)
+
+
+@pytest.mark.slow
+def test_ik_refinement_turns_a_half_turn_roll_back_to_the_goal(robot, solved):
+    """The damped least-squares refinement uses the rotation's log map: from a TCP rolled 170 degrees
+    about its approach axis it reaches the goal (the skew part, sin(angle) x axis, drove it to 180)."""
+    from m2diffuser_ros.data.validate import rotation_error_deg
+
+    problems, _, cfg = solved
+    expert = Expert(robot, cfg.expert, seed=0)
+    q = torch.as_tensor(problems[0].q0, dtype=torch.float32)[None, None]
+    goal = robot.tcp_pose(q).clone()
+    c, s = np.cos(np.radians(170.0)), np.sin(np.radians(170.0))
+    roll = torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float32)
+    goal[..., :3, :3] = goal[..., :3, :3] @ roll
+    refined = expert.refine(problems[:1], q, goal, iterations=20, push=0.0)
+    T = robot.tcp_pose(refined)
+    assert float(rotation_error_deg(T[..., :3, :3], goal[..., :3, :3])) < 1.0
+    assert float((T[..., :3, 3] - goal[..., :3, 3]).norm()) < 0.005

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from pytorch_kinematics.transforms import matrix_to_axis_angle
 
 from ..guidance.terms import chomp_hinge
 from ..robot.model import RobotModel, home_configuration
@@ -150,10 +151,10 @@ class Expert:
         eye = torch.eye(10, dtype=torch.float64)
         lo, hi = self.lo.double(), self.hi.double()
 
-        def err(T):
+        def err(T):  # position error and the rotation error as angle x axis (the log map: the skew part,
+            # sin(angle) x axis, vanishes at 180 degrees and left the gripper rolled half a turn off its goal)
             dp = G[..., :3, 3] - T[..., :3, 3]
-            Re = G[..., :3, :3] @ T[..., :3, :3].transpose(-1, -2)
-            w = 0.5 * torch.stack([Re[..., 2, 1] - Re[..., 1, 2], Re[..., 0, 2] - Re[..., 2, 0], Re[..., 1, 0] - Re[..., 0, 1]], -1)
+            w = matrix_to_axis_angle(G[..., :3, :3] @ T[..., :3, :3].transpose(-1, -2))
             return torch.cat([dp, 0.3 * w], -1)
 
         h = 1e-5
