@@ -21,7 +21,7 @@ def run(args) -> dict:
     config = replace(default_planner_config(), device=args.device)
     if getattr(args, "threads", 0):
         config = replace(config, threads=args.threads)  # the planner sets torch's threads from its config
-    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)  # sets the threads
+    planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)
     task, obs = goal_problem(robot)
     q0 = home_configuration().numpy()
     repeats = max(1, min(args.repeats, 10))

@@ -34,9 +34,10 @@ class PlannerConfig:
     """num_candidates: trajectories sampled in parallel. method: guided | unguided | langevin.
     start: where the denoising starts ("noise": N(0, I) as in the paper; "q0": the forward-diffused
     trajectory resting at q0, see diffusion.sampler.sample). polish: trajectory optimisation after
-    sampling (planner.polish; ``enabled: false`` gives the sampler's output as is). seed: used when plan() gets none. threads: torch intra-op threads (0: leave torch's default). The default 2 uses both cores
-    of the 2-core target CPU: the network's matmuls run ~1.4x faster, the op-bound guidance and polish
-    neither gain nor lose. Use 1 when several planners share the CPU (the eval runs two processes)."""
+    sampling (planner.polish; ``enabled: false`` gives the sampler's output as is). seed: used when
+    plan() gets none. threads: torch intra-op threads (0: leave torch's default); the default 2 uses both
+    cores of the 2-core target CPU: the network's matmuls run ~1.3x faster, the op-bound guidance and
+    polish neither gain nor lose. Use 1 when several planners share the CPU (the eval runs two processes)."""
 
     num_candidates: int = 8
     method: str = "guided"
