@@ -5,6 +5,8 @@
 # parameter too, e.g. planner.num_candidates or scene.crop.x_range; set them here to override.
 planner_node:
   ros__parameters:
+    # planner.threads defaults to 1 in the node (config/planner.yaml's 2 is for a CPU of its own): beside the
+    # executor's and DDS's threads, two torch threads made plans 2-5x slower (docs/notes/issue-6.md, session 5)
     checkpoint: models/m2diffuser_cpu   # relative: working dir, source tree, then share/m2diffuser_ros
     warmup: true
     world_frame: world

@@ -375,6 +375,7 @@ def test_pose_stamped_input_is_selectable(graph, checkpoint):
     publisher.publish(msg)
     wait_for(lambda: node.pose.count > 0, 10.0, "the PoseStamped at the planner")
     assert "no scan received yet on /ps/points" in graph.call("/pose_stamped_planner/plan_goal", Trigger).message
+    assert node.planner.config.threads == 1  # the node's own default: one torch thread beside the executor's
     graph.remove(node)
 
 

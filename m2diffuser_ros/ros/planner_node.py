@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from nav_msgs.msg import Odometry
@@ -36,6 +36,8 @@ from .request_core import INPUT_NAMES, Executed, PlanRefused, Prepared, RequestS
 from .startup import default_planner_config, default_scene_config, load_planner, warm_up
 from .targets import HeldObject
 from .trajectory import joint_trajectory
+
+NODE_TORCH_THREADS = 1  # the node's default planner.threads (config/planner.yaml's 2 is for a CPU of its own)
 
 POSE_MESSAGES = {"odometry": Odometry, "pose_stamped": PoseStamped, "transform_stamped": TransformStamped}
 POSE_TYPE_NAMES = {"odometry": "nav_msgs/Odometry", "pose_stamped": "geometry_msgs/PoseStamped",
@@ -64,6 +66,7 @@ class Latest:
             return self.msg, self.received_ns
 
 
+
 @dataclass
 class PlanOutcome:
     """What one request produced (for the response, the log, tests and the benchmark)."""
@@ -87,7 +90,9 @@ class PlannerNode(Node):
     def __init__(self, node_name: str = "planner_node", *, planner=None, **node_kwargs):
         super().__init__(node_name, **node_kwargs)
         self.config: PlannerNodeConfig = params.declare_config(self, PlannerNodeConfig)
-        planner_config = params.declare_config(self, default_planner_config(), "planner.")
+        # One torch thread unless planner.threads says otherwise: beside the executor's and DDS's threads, two
+        # torch threads made a plan 2-5x slower in the one-process ROS demo (docs/notes/issue-6.md, session 5).
+        planner_config = params.declare_config(self, replace(default_planner_config(), threads=NODE_TORCH_THREADS), "planner.")
         self.scene_config = params.declare_config(self, default_scene_config(), "scene.")
         cfg = self.config
         if planner is None:
