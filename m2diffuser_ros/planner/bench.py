@@ -19,7 +19,7 @@ from .motion_planner import MotionPlanner
 def run(args) -> dict:
     robot = RobotModel()
     config = replace(default_planner_config(), device=args.device)
-    if getattr(args, "threads", 0):
+    if args.threads:
         config = replace(config, threads=args.threads)  # the planner sets torch's threads from its config
     planner = MotionPlanner.from_checkpoint(resolve_checkpoint(DEFAULT_CHECKPOINT), config, robot)
     task, obs = goal_problem(robot)

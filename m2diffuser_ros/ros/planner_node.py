@@ -66,7 +66,6 @@ class Latest:
             return self.msg, self.received_ns
 
 
-
 @dataclass
 class PlanOutcome:
     """What one request produced (for the response, the log, tests and the benchmark)."""

@@ -313,8 +313,8 @@ class SceneSDF:
         self.stats = dict(stats or {})
         self._grid = values.permute(2, 1, 0).contiguous()[None, None]  # (1, 1, Z, Y, X), flat index x + X·(y + Y·z)
         self.origin = origin
-        self._upper = origin + (torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1) * voxel_size
         self._last = torch.tensor(values.shape, dtype=values.dtype, device=values.device) - 1  # (3,) last voxel index
+        self._upper = origin + self._last * voxel_size
         self._table_offset = -origin / self.voxel_size  # voxel coordinates of the base frame's origin
         self._table: torch.Tensor | None = None  # built on the first query (trilinear_table)
         self._table_fits: bool | None = None  # None: not decided yet; False: too large, corner_query instead
