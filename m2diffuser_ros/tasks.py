@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from functools import cached_property
 
 import numpy as np
 
@@ -126,11 +127,15 @@ class PlaceTask:
     target_box: TargetBox
     type: TaskType = field(default=TaskType.PLACE, init=False)
 
+    @cached_property
+    def tcp_from_object(self) -> np.ndarray:
+        """(4, 4) pose of the object in the TCP frame, inv(object_from_tcp) (computed once)."""
+        return np.linalg.inv(self.object_from_tcp)
+
     def points_in_tcp(self, count: int) -> np.ndarray:
         """(M, 3) held-object points (every k-th of object_points, M <= count) in the TCP frame."""
         pts = self.object_points[:: max(1, len(self.object_points) // count)][:count].astype(np.float64)
-        tcp_from_object = np.linalg.inv(self.object_from_tcp)
-        return pts @ tcp_from_object[:3, :3].T + tcp_from_object[:3, 3]
+        return pts @ self.tcp_from_object[:3, :3].T + self.tcp_from_object[:3, 3]
 
     def __post_init__(self):
         if not self.object_id:
@@ -147,7 +152,7 @@ class PlaceTask:
 
     def object_pose(self, tcp_pose: np.ndarray) -> np.ndarray:
         """Base-frame object pose (..., 4, 4) for TCP poses (..., 4, 4)."""
-        return np.asarray(tcp_pose) @ np.linalg.inv(self.object_from_tcp)
+        return np.asarray(tcp_pose) @ self.tcp_from_object
 
 
 Task = GoalTask | GraspTask | PlaceTask

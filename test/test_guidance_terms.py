@@ -16,6 +16,7 @@ from m2diffuser_ros.guidance.terms import (
     SelfCollisionCost,
     SmoothnessCost,
     StepLimitCost,
+    chamfer_squared,
     chomp_hinge,
 )
 from m2diffuser_ros.robot import home_configuration
@@ -191,6 +192,22 @@ def test_floor_counts_as_obstacle_except_for_the_base(robot, q_home):
     assert no_floor.value.item() == 0.0 and with_floor.value.item() > 0.0
     home_kin = TrajectoryKinematics.compute(robot, straight(q_home, q_home), 128)
     assert CollisionCost(margin=0.03)(home_kin, FAR, task).value.item() == 0.0, "the base stands on the floor freely"
+
+
+def test_chamfer_of_matched_pairs_equals_the_dense_minimum():
+    """The matched-pair chamfer gives the value and gradient of the min over the full distance matrix."""
+    gen = torch.Generator().manual_seed(3)
+    a = torch.randn(4, 90, 3, dtype=torch.float64, generator=gen).requires_grad_(True)
+    b = torch.randn(1, 256, 3, dtype=torch.float64, generator=gen)
+    dense_a = a.detach().clone().requires_grad_(True)
+    d = ((dense_a[:, :, None] - b[:, None]) ** 2).sum(-1)  # (4, 90, 256)
+    dense = d.min(2).values.mean(-1) + d.min(1).values.mean(-1)
+    value = chamfer_squared(a, b)
+    value.sum().backward()
+    dense.sum().backward()
+    assert torch.allclose(value, dense, atol=1e-12)
+    assert torch.allclose(a.grad, dense_a.grad, atol=1e-12)
+    assert a.grad.abs().sum() > 0
 
 
 def test_paired_goal_energy_weighs_orientation_more_than_chamfer(robot, q_home):
