@@ -115,3 +115,34 @@ def test_generation_resumes_and_skips_existing_units(tmp_path, monkeypatch):
     assert len(calls) == 5 and len(set(calls)) == 5  # the first three units were not redone
     s = summarize(tmp_path / "test1" / "grasp")
     assert s["valid"] == 5 and s["expert_failures"] == {"ik_failed": 5}
+
+
+def test_points_strip_and_restore_round_trip(tmp_path):
+    """`m2diffuser-datagen points strip` drops the stored points; `restore` regenerates the same ones."""
+    import shutil
+
+    from m2diffuser_ros.data.cli import main
+    from m2diffuser_ros.data.points import POINT_FIELDS
+
+    source = tmp_path / "source"
+    shutil.copytree(SAMPLE / "train" / "place", source)
+    shutil.copyfile(source / "unit-0000000-0000.npz", source / "unit-0000001-0000.npz")
+    slim, full = tmp_path / "slim", tmp_path / "full"
+    assert main(["points", "strip", str(source), str(slim), "--workers", "2"]) == 0  # two units: the process pool
+    assert (slim / "unit-0000001-0000.npz").exists()
+    original, stats = read_unit(source / "unit-0000000-0000.npz")
+    stripped, stripped_stats = read_unit(slim / "unit-0000000-0000.npz")
+    assert not set(POINT_FIELDS) & set(stripped) and stripped_stats == stats and (slim / "summary.json").exists()
+    assert all(np.array_equal(stripped[k], original[k]) for k in stripped)
+    assert (slim / "unit-0000000-0000.npz").stat().st_size * 5 < (source / "unit-0000000-0000.npz").stat().st_size
+    (slim / "unit-0000001-0000.npz").unlink()
+    assert main(["points", "restore", str(slim), str(full)]) == 0
+    assert sorted(p.name for p in full.glob("unit-*.npz")) == ["unit-0000000-0000.npz"]
+    restored, _ = read_unit(full / "unit-0000000-0000.npz")
+    assert set(restored) == set(original)
+    for k in POINT_FIELDS:
+        assert restored[k].dtype == original[k].dtype and restored[k].shape == original[k].shape
+    assert np.abs(restored["points"].astype(np.float32) - original["points"].astype(np.float32)).max() < 5e-3
+    assert (restored["segments"] == original["segments"]).mean() > 0.99
+    with pytest.raises(ValueError, match="source directory"):
+        main(["points", "restore", str(slim), str(slim)])

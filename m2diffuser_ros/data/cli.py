@@ -4,6 +4,8 @@
     m2diffuser-datagen verify datasets/test1/grasp
     m2diffuser-datagen summary datasets/test1/grasp
     m2diffuser-datagen render --record datasets/test1/grasp/unit-0000000-0000.npz --index 0 --out scan.png
+    m2diffuser-datagen points strip data/train/grasp /tmp/slim/grasp      # 19x smaller, to copy elsewhere
+    m2diffuser-datagen points restore /tmp/slim/grasp data/train/grasp --workers 16
 """
 
 from __future__ import annotations
@@ -65,6 +67,13 @@ def cmd_render(a) -> int:
     return 0
 
 
+def cmd_points(a) -> int:
+    from .points import convert_directory
+
+    print(json.dumps(convert_directory(a.mode, a.source, a.target, a.workers, a.config)))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="m2diffuser-datagen", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -93,6 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--index", type=int, default=0)
     r.add_argument("--out", default="record.png")
     r.set_defaults(fn=cmd_render)
+    pt = sub.add_parser("points", help="strip a directory's stored model-input points, or restore them from the seeds")
+    pt.add_argument("mode", choices=["strip", "restore"])
+    pt.add_argument("source", help="a (split, task) directory of units")
+    pt.add_argument("target", help="where the converted units go (units already there are skipped)")
+    pt.add_argument("--workers", type=int, default=1, help="processes (restore: ~0.2 s per record each)")
+    pt.add_argument("--config", default=None, help="data config YAML (default config/data.yaml)")
+    pt.set_defaults(fn=cmd_points)
     a = p.parse_args(argv)
     return a.fn(a)
 

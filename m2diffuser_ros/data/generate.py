@@ -109,10 +109,15 @@ def _sample_record(prob: Problem, res, robot: RobotModel, store_points: bool, co
         "goal_rotation_error_deg": np.float32(v.goal_rotation_error_deg),
     })
     if store_points:
-        pts, seg, scene = record_points(rec, layout, robot, config)
-        rec.update({"points": pts.astype(np.float16), "segments": seg.astype(np.int8),
-                    "goal_scene_points": scene.astype(np.float16)})
+        rec.update(stored_points(rec, layout, robot, config))
     return rec
+
+
+def stored_points(rec: dict, layout, robot: RobotModel, config: DataConfig) -> dict[str, np.ndarray]:
+    """A record's model input as a unit stores it: points (4608, 3) float16, segments (4608,) int8 and
+    goal_scene_points (4096, 3) float16 (see ``record_points``)."""
+    pts, seg, scene = record_points(rec, layout, robot, config)
+    return {"points": pts.astype(np.float16), "segments": seg.astype(np.int8), "goal_scene_points": scene.astype(np.float16)}
 
 
 def target_box_world(rec: dict) -> TargetBox | None:

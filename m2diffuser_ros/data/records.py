@@ -41,13 +41,15 @@ def unit_path(root: str | Path, split: str, task: str, layout_seed: int, chunk: 
 
 def write_unit(path: Path, samples: list[dict], stats: dict) -> None:
     """Write samples (dicts of the fields above) atomically (tmp file + rename)."""
+    arrays = {key: np.stack([np.asarray(s[key]) for s in samples]) for key in samples[0]} if samples else {}
+    write_arrays(path, arrays, stats)
+
+
+def write_arrays(path: Path, arrays: dict[str, np.ndarray], stats: dict) -> None:
+    """Write a unit's stacked sample arrays (as ``read_unit`` returns them) atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays: dict[str, np.ndarray] = {"stats": np.array(json.dumps(stats))}
-    if samples:
-        for key in samples[0]:
-            arrays[key] = np.stack([np.asarray(s[key]) for s in samples])
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
+    np.savez_compressed(tmp, stats=np.array(json.dumps(stats)), **arrays)
     os.replace(tmp, path)
 
 
