@@ -129,8 +129,10 @@ class PlaceTask:
 
     @cached_property
     def tcp_from_object(self) -> np.ndarray:
-        """(4, 4) pose of the object in the TCP frame, inv(object_from_tcp) (computed once)."""
-        return np.linalg.inv(self.object_from_tcp)
+        """(4, 4) pose of the object in the TCP frame, inv(object_from_tcp) (computed once, read-only)."""
+        inverse = np.linalg.inv(self.object_from_tcp)
+        inverse.setflags(write=False)
+        return inverse
 
     def points_in_tcp(self, count: int) -> np.ndarray:
         """(M, 3) held-object points (every k-th of object_points, M <= count) in the TCP frame."""

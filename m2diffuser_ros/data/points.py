@@ -1,7 +1,7 @@
 """Strip a dataset's stored model-input points for transfer, and restore them where training runs.
 
 A training unit with stored points (``generate --store-points``) holds ~47 KB per record, one without
-them ~2.5 KB: the 19,000-record training split is ~900 MB with points and ~47 MB without. The points
+them ~2.9 KB: the 19,000-record training split is ~900 MB with points and ~55 MB without. The points
 regenerate deterministically from each record's seeds (``generate.record_points``, ~0.2 s per record
 on one core), so a split can travel without them (to another machine, a GPU box) and get them back
 there in parallel, identical to what ``--store-points`` writes.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import shutil
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -28,21 +29,27 @@ def strip_unit(source: Path, target: Path) -> int:
     return len(data.get("task", ()))
 
 
-def restore_unit(source: Path, target: Path, config_path: str | None = None) -> int:
-    """Copy a unit with the point arrays regenerated from its records' seeds; returns its record count."""
+@lru_cache(maxsize=2)
+def _robot_and_config(config_path: str | None):
+    """The robot model and data config of this process (built once; one torch thread per process)."""
     import torch
 
     from ..robot import RobotModel
     from .config import load_data_config
+
+    torch.set_num_threads(1)
+    return RobotModel(), load_data_config(config_path)
+
+
+def restore_unit(source: Path, target: Path, config_path: str | None = None) -> int:
+    """Copy a unit with the point arrays regenerated from its records' seeds; returns its record count."""
     from .generate import stored_points
     from .layouts import generate_layout
 
-    torch.set_num_threads(1)
-    config = load_data_config(config_path)
     data, stats = read_unit(source)
     count = len(data.get("task", ()))
     if count and not all(k in data for k in POINT_FIELDS):
-        robot = RobotModel()
+        robot, config = _robot_and_config(config_path)
         layouts = {seed: generate_layout(int(seed)) for seed in set(data["layout_seed"].tolist())}
         fields = [stored_points({k: v[i] for k, v in data.items()}, layouts[int(data["layout_seed"][i])], robot, config)
                   for i in range(count)]

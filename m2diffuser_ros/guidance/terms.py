@@ -265,7 +265,7 @@ class PlacementEnergy(WeightedTerm):
             return face, target[::step][None]
 
         face, target = kin.cached("place_points", face_and_target)
-        tcp_from_object = torch.as_tensor(task.tcp_from_object, dtype=dtype, device=device)
+        tcp_from_object = torch.tensor(task.tcp_from_object, dtype=dtype, device=device)
         obj = kin.final_tcp @ tcp_from_object  # (B, 4, 4)
         posed = face @ obj[:, :3, :3].transpose(-1, -2) + obj[:, None, :3, 3]
         centre = torch.as_tensor(task.target_box.center[:2], dtype=dtype, device=device)

@@ -68,7 +68,7 @@ def goal_pose_error(tcp: torch.Tensor, goal_pose, rotation_weight: float) -> tor
 
 def placement_tilt_cost(tcp: torch.Tensor, task: PlaceTask) -> torch.Tensor:
     """(B,) 1 - cos(tilt) of the held object's up axis, posed by TCP poses (B, 4, 4) and the in-hand transform."""
-    tcp_from_object = torch.as_tensor(task.tcp_from_object, dtype=tcp.dtype, device=tcp.device)
+    tcp_from_object = torch.tensor(task.tcp_from_object, dtype=tcp.dtype, device=tcp.device)
     return 1.0 - (tcp @ tcp_from_object)[:, 2, 2]
 
 
