@@ -50,9 +50,8 @@ def restore_unit(source: Path, target: Path, config_path: str | None = None) -> 
     count = len(data.get("task", ()))
     if count and not all(k in data for k in POINT_FIELDS):
         robot, config = _robot_and_config(config_path)
-        layouts = {seed: generate_layout(int(seed)) for seed in set(data["layout_seed"].tolist())}
-        fields = [stored_points({k: v[i] for k, v in data.items()}, layouts[int(data["layout_seed"][i])], robot, config)
-                  for i in range(count)]
+        layout = generate_layout(int(data["layout_seed"][0]))  # a unit is one layout's work (unit-<layout>-<chunk>)
+        fields = [stored_points({k: v[i] for k, v in data.items()}, layout, robot, config) for i in range(count)]
         data.update({k: np.stack([f[k] for f in fields]) for k in POINT_FIELDS})
     write_arrays(target, data, stats)
     return count
