@@ -23,6 +23,7 @@ data:
   val: {}
   val_fraction: 0.05
   cache_grouping: true
+  grouping_cache_dir: runs/default/grouping   # FPS/kNN per sample on disk (~20 kB each): a resumed run skips it
   num_workers: 0
 train:
   out_dir: runs/default

@@ -7,6 +7,7 @@ points placed at the goal, so the model has something learnable. Other test modu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -98,6 +99,25 @@ def test_grouped_dataset_adds_and_caches_grouping():
     assert s["neighbours0"].dtype == torch.int64 and int(s["neighbours0"][:32].max()) < 256
     assert int(s["neighbours0"][32:].min()) >= 256  # task centres group task points only
     assert torch.equal(ds[1]["neighbours1"], s["neighbours1"]) and 1 in ds._cache
+
+
+def test_grouping_disk_cache_is_reused_by_a_new_dataset_and_keyed_by_settings(tmp_path, monkeypatch):
+    first = GroupedDataset(SyntheticTrajectories(3), TINY_MODEL, cache_dir=tmp_path)
+    expected = [first[i] for i in range(3)]
+    assert len(list(tmp_path.rglob("*.npz"))) == 3 and not list(tmp_path.rglob("*.tmp.npz"))
+
+    def no_compute(*args, **kwargs):
+        raise AssertionError("the grouping should come from the disk cache")
+
+    monkeypatch.setattr("m2diffuser_ros.train.data.compute_grouping", no_compute)
+    again = GroupedDataset(SyntheticTrajectories(3), TINY_MODEL, cache_dir=tmp_path)
+    for i in (2, 0, 1):
+        s = again[i]
+        for key in ("center0", "neighbours0", "center1", "neighbours1"):
+            assert s[key].dtype == torch.int64 and torch.equal(s[key], expected[i][key])
+    other = dataclasses.replace(TINY_MODEL, sa_neighbours=(4, 4))
+    with pytest.raises(AssertionError, match="disk cache"):  # other grouping settings: another key, computed
+        GroupedDataset(SyntheticTrajectories(3), other, cache_dir=tmp_path)[0]
 
 
 def test_build_datasets_holds_out_validation_and_hash_tracks_content():

@@ -27,7 +27,8 @@ class DataConfig:
     """Where samples come from: ``factory`` ("module:callable") is called as factory(**train) and
     factory(**val); each returns a torch Dataset of dicts (points, segments, trajectory, task).
     With ``val`` empty, ``val_fraction`` of the training set (a seeded random subset) is held out.
-    ``cache_grouping`` keeps each sample's FPS/kNN grouping (int16) after its first use.
+    ``cache_grouping`` keeps each sample's FPS/kNN grouping (int16) after its first use; ``grouping_cache_dir``
+    (empty: none) also keeps it on disk, keyed by the sample's points, so resumed runs skip it.
     """
 
     factory: str = "m2diffuser_ros.data.dataset:DemonstrationDataset"
@@ -35,6 +36,7 @@ class DataConfig:
     val: dict[str, Any] = field(default_factory=dict)
     val_fraction: float = 0.05
     cache_grouping: bool = True
+    grouping_cache_dir: str = ""
     num_workers: int = 0
 
     def __post_init__(self):

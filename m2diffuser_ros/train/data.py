@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -59,11 +60,17 @@ def check_sample(sample: dict[str, Any], cfg: ModelConfig) -> None:
 
 
 class GroupedDataset(Dataset):
-    """Adds the FPS/kNN grouping of ``compute_grouping`` to every sample (cached per index as int16)."""
+    """Adds the FPS/kNN grouping of ``compute_grouping`` to every sample (cached per index as int16).
 
-    def __init__(self, base: Dataset, config: ModelConfig, cache: bool = True):
+    With ``cache_dir`` the grouping is also kept on disk, addressed by a hash of the sample's points and of
+    the model's grouping settings, so a resumed or restarted run (even on a grown dataset) skips it.
+    """
+
+    def __init__(self, base: Dataset, config: ModelConfig, cache: bool = True, cache_dir: str | Path | None = None):
         self.base, self.config, self.cache = base, config, cache
+        self.cache_dir = Path(cache_dir) if cache_dir else None
         self._cache: dict[int, dict[str, torch.Tensor]] = {}
+        self._settings = repr((config.num_points, config.num_scene_points, config.sa_centers, config.sa_neighbours)).encode()
 
     def __len__(self) -> int:
         return len(self.base)
@@ -73,11 +80,28 @@ class GroupedDataset(Dataset):
         check_sample(sample, self.config)
         grouping = self._cache.get(index)
         if grouping is None:
-            grouping = {k: v.to(torch.int16) for k, v in compute_grouping(torch.as_tensor(sample["points"]), self.config).items()}
+            grouping = self._grouping(torch.as_tensor(sample["points"]))
             if self.cache:
                 self._cache[index] = grouping
         sample.update({k: v.long() for k, v in grouping.items()})
         return sample
+
+    def _grouping(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        """int16 grouping of points (N, 3): from the disk cache when it has it, else computed (and stored)."""
+        path = None
+        if self.cache_dir is not None:
+            key = hashlib.sha1(self._settings + points.float().contiguous().numpy().tobytes()).hexdigest()
+            path = self.cache_dir / key[:2] / f"{key}.npz"
+            if path.exists():
+                with np.load(path) as f:
+                    return {k: torch.from_numpy(f[k]) for k in f.files}
+        grouping = {k: v.to(torch.int16) for k, v in compute_grouping(points, self.config).items()}
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+            np.savez(tmp, **{k: v.numpy() for k, v in grouping.items()})
+            os.replace(tmp, path)  # atomic: ranks and loader workers may race on the same sample
+        return grouping
 
 
 class ShardedBatchSampler:
