@@ -1,6 +1,7 @@
 """``m2diffuser-bench plan``: median seconds of a full guided plan (8 candidates, T = 50 +
 refinement, then the polish) on the bundled scene, and in the same run of the unguided sampler (no
-guidance, no polish) and of the guided sampler without the polish, with the ratio full plan / sampler."""
+guidance, no polish) and of the guided sampler without the polish, with the ratio full plan / sampler.
+The three variants are warmed up, then timed in turn within each repeat."""
 
 from __future__ import annotations
 
@@ -30,16 +31,17 @@ def run(args) -> dict:
     variants = {"unguided": replace(config, method="unguided", polish=replace(config.polish, enabled=False)),
                 "guided_raw": replace(config, polish=replace(config.polish, enabled=False)),
                 "guided": config}
-    for method, variant in variants.items():
-        p = MotionPlanner(planner.model, robot, variant)
+    planners = {method: MotionPlanner(planner.model, robot, variant) for method, variant in variants.items()}
+    for p in planners.values():
         p.plan(task, obs, q0, seed=0)  # warm-up
-        times, phases, valid = [], [], []
-        for k in range(repeats):
+    runs = {method: [] for method in planners}
+    for k in range(repeats):  # variants interleaved, so a change of the machine's speed hits them alike
+        for method, p in planners.items():
             t0 = time.perf_counter()
             result = p.plan(task, obs, q0, seed=k)
-            times.append(time.perf_counter() - t0)
-            phases.append(result.timings)
-            valid.append(result.num_valid)
+            runs[method].append((time.perf_counter() - t0, result.timings, result.num_valid))
+    for method, rows in runs.items():
+        times, phases, valid = zip(*rows)
         out[f"median_{method}_s"] = round(statistics.median(times), 4)
         out[f"{method}_phases_s"] = {k: round(statistics.median(ph[k] for ph in phases), 4) for k in phases[0]}
         out[f"{method}_mean_valid_candidates"] = round(statistics.mean(valid), 2)
