@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+from scipy import ndimage
 
 from m2diffuser_ros.scene import sdf as sdf_module
 from m2diffuser_ros.scene.crop import CropConfig
@@ -269,3 +270,15 @@ def test_malformed_input_raises_clear_errors(scene):
         SDFConfig(voxel_size=0.0)
     with pytest.raises(ValueError, match=r"obstacle_labels_grasp must be a non-empty subset of \[0, 1, 2\]"):
         SDFConfig(obstacle_labels_grasp=(0, 5))
+
+
+def test_distance_to_voxels_matches_scipys_exact_edt_on_an_anisotropic_grid():
+    """The ``edt`` package's transform gives scipy's distances (to float rounding), edges of the grid included."""
+    rng = np.random.default_rng(3)
+    target = rng.random((37, 23, 19)) < 0.01
+    target[0, 0, 0] = target[-1, 5, -1] = True
+    expected = ndimage.distance_transform_edt(~target) * 0.02
+    got = sdf_module.distance_to_voxels(target, 0.02)
+    assert got.dtype == np.float32 and got.shape == target.shape
+    np.testing.assert_allclose(got, expected, atol=1e-6)
+    assert float(got.max()) > 0.1 and np.all(got[target] == 0)

@@ -43,6 +43,7 @@ import math
 import time
 from dataclasses import dataclass
 
+import edt
 import numpy as np
 import torch
 from scipy import ndimage
@@ -173,10 +174,13 @@ def inside_voxels(surface: np.ndarray, floor_closed: bool = True, closing_iterat
 
 
 def distance_to_voxels(target: np.ndarray, voxel_size: float) -> np.ndarray:
-    """(X, Y, Z) float32 Euclidean distance (m) from every voxel centre to the nearest ``target`` voxel centre."""
-    nearest = ndimage.distance_transform_edt(~target, return_distances=False, return_indices=True)
-    offset = (nearest - np.indices(target.shape, dtype=nearest.dtype)).astype(np.float32)
-    return np.sqrt(np.einsum("i...,i...->...", offset, offset)) * np.float32(voxel_size)
+    """(X, Y, Z) float32 Euclidean distance (m) from every voxel centre to the nearest ``target`` voxel centre.
+
+    The exact EDT of the ``edt`` package (one thread): the same values as scipy's ``distance_transform_edt``
+    to float rounding, 3-14x faster on a room-sized grid (docs/notes/issue-4.md, session 7).
+    """
+    distance = edt.edt(~np.asarray(target, bool), anisotropy=(float(voxel_size),) * 3, black_border=False, parallel=1)
+    return distance.astype(np.float32, copy=False)
 
 
 def _box_of(box, points: np.ndarray, padding: float) -> tuple[np.ndarray, np.ndarray]:
