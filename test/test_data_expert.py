@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from m2diffuser_ros.data.config import DataConfig
 from m2diffuser_ros.data.expert import Expert, chomp_hinge
 from m2diffuser_ros.data.layouts import Part, _box_part, generate_layout
 from m2diffuser_ros.data.problems import ProblemSampler
 from m2diffuser_ros.data.validate import validate_trajectory
-from m2diffuser_ros.data.voxels import GridFrame, LayoutGeometry, rasterize
+from m2diffuser_ros.data.voxels import GridFrame, LayoutGeometry, rasterize, surface_voxels
 
 
 def test_chomp_hinge_pieces():
@@ -27,6 +28,26 @@ def test_box_rasterization_is_exact_and_count_grid_removes_one_object():
     count, owned = rasterize(frame, [table, box_obj])
     assert "o" in owned and len(owned["o"]) > 0
     assert count.max() >= 1 and ((count > 0).sum() > 1000)
+
+
+def test_mesh_voxels_bound_the_surface_keep_thin_shells_and_agree_with_trimesh():
+    pitch = 0.01
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.1)
+    sphere.apply_translation([0.503, 0.497, 0.301])
+    frame = GridFrame.covering([0.3, 0.3, 0.1], [0.7, 0.7, 0.5], pitch)
+    count, _ = rasterize(frame, [Part("s", "object", sphere, None)])
+    centres = frame.centres(np.zeros(3, int), np.asarray(frame.shape))
+    r = np.linalg.norm(centres - [0.503, 0.497, 0.301], axis=-1)
+    half_diagonal = pitch * np.sqrt(3) / 2
+    assert (count[r < 0.1 - half_diagonal] > 0).all()        # solid inside: holes filled
+    assert not (count[r > 0.1 + half_diagonal] > 0).any()    # nothing beyond the voxels the surface crosses
+    surface = {tuple(i) for i in surface_voxels(sphere, pitch)}
+    reference = {tuple(i) for i in np.round(sphere.voxelized(pitch).points / pitch).astype(int)}
+    assert len(surface & reference) / len(surface | reference) > 0.95  # trimesh's subdivision voxeliser
+    plate = trimesh.creation.box([0.2, 0.2, 0.002])  # thinner than a voxel: one layer, not lost
+    plate.apply_translation([0.5, 0.5, 0.3])
+    count, _ = rasterize(frame, [Part("p", "object", plate, None)])
+    assert (count > 0).sum() >= 21 * 21 and np.unique(np.argwhere(count > 0)[:, 2]).size <= 2
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """Privileged geometry for the expert: solid occupancy of the ground-truth meshes and its SDFs.
 
 Occupancy grids are aligned to a world lattice whose voxel centres are integer multiples of the
-pitch (that is also trimesh's voxelisation lattice, so mesh voxels drop in without resampling).
-Analytic boxes are filled exactly (voxel centre inside the box); other meshes go through trimesh's
-surface voxelisation + hole filling. A count grid (how many parts cover a voxel) lets one object be
+pitch. Analytic boxes are filled exactly (voxel centre inside the box); other meshes are surface
+voxels (each face sampled at half the pitch, as trimesh's subdivision voxeliser does, without its cost)
++ hole filling. A count grid (how many parts cover a voxel) lets one object be
 removed from a patch without punching holes in the support it stands on.
 
 The SDFs themselves are the scene package's ``SceneSDF.from_occupancy``; ``CompositeSDF`` only
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import trimesh
+from scipy import ndimage
 
 from ..scene.sdf import SceneSDF
 from .layouts import Layout, Part
@@ -65,11 +66,37 @@ def _box_voxels(frame: GridFrame, box: tuple[float, ...]) -> tuple[np.ndarray, n
     return np.stack([i0, i1]), mask
 
 
+def surface_voxels(mesh: trimesh.Trimesh, pitch: float, spacing: float | None = None) -> np.ndarray:
+    """(N, 3) world lattice indices (voxel centre = index * pitch) of the voxels the surface passes through.
+
+    Each face is sampled on a barycentric lattice whose steps are at most ``spacing`` (default pitch / 2,
+    trimesh's ``voxelize_subdivide`` edge length), so no voxel the face crosses by more than that is missed.
+    Written straight into a dense grid over the mesh's bounds: no subdivision, no row sorting.
+    """
+    spacing = pitch / 2 if spacing is None else spacing
+    tri = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]  # (F, 3, 3)
+    lo = np.rint(mesh.bounds[0] / pitch).astype(np.int64)
+    occupied = np.zeros(np.rint(mesh.bounds[1] / pitch).astype(np.int64) - lo + 1, bool)
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max(1)
+    levels = np.ceil(np.log2(np.maximum(longest / spacing, 1.0))).astype(int)
+    for level in np.unique(levels):
+        n = 2 ** int(level)
+        i, j = np.nonzero(np.add.outer(np.arange(n + 1), np.arange(n + 1)) <= n)
+        t = tri[levels == level]
+        a = t[:, None, 0]
+        pts = a + (i / n)[None, :, None] * (t[:, None, 1] - a) + (j / n)[None, :, None] * (t[:, None, 2] - a)
+        idx = np.rint(pts.reshape(-1, 3) / pitch).astype(np.int64) - lo
+        occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return np.argwhere(occupied) + lo
+
+
 def _mesh_voxels(frame: GridFrame, mesh: trimesh.Trimesh) -> np.ndarray:
-    """(N, 3) local indices of the solid voxels of a mesh (trimesh surface voxels + fill)."""
-    vox = mesh.voxelized(frame.pitch).fill()
-    pts = vox.points
-    idx = np.round((pts - frame.origin) / frame.pitch).astype(int)
+    """(N, 3) local indices of the solid voxels of a mesh (surface voxels + enclosed holes filled)."""
+    surface = surface_voxels(mesh, frame.pitch)
+    lo = surface.min(0)
+    box = np.zeros(surface.max(0) - lo + 1, bool)
+    box[tuple((surface - lo).T)] = True
+    idx = np.argwhere(ndimage.binary_fill_holes(box)) + lo - np.rint(frame.origin / frame.pitch).astype(np.int64)
     keep = ((idx >= 0) & (idx < np.asarray(frame.shape))).all(1)
     return idx[keep]
 
