@@ -1,10 +1,10 @@
 """Privileged geometry for the expert: solid occupancy of the ground-truth meshes and its SDFs.
 
 Occupancy grids are aligned to a world lattice whose voxel centres are integer multiples of the
-pitch. Analytic boxes are filled exactly (voxel centre inside the box); other meshes are surface
+pitch. Analytic boxes are filled exactly (voxel centre inside the box). Other meshes get their surface
 voxels (each face sampled at half the pitch, as trimesh's subdivision voxeliser does, without its cost)
-+ hole filling. A count grid (how many parts cover a voxel) lets one object be
-removed from a patch without punching holes in the support it stands on.
+with the enclosed holes filled. A count grid (how many parts cover a voxel) lets one object be removed
+from a patch without punching holes in the support it stands on.
 
 The SDFs themselves are the scene package's ``SceneSDF.from_occupancy``; ``CompositeSDF`` only
 switches between a global grid and a local patch.
@@ -73,6 +73,8 @@ def surface_voxels(mesh: trimesh.Trimesh, pitch: float, spacing: float | None = 
     trimesh's ``voxelize_subdivide`` edge length), so no voxel the face crosses by more than that is missed.
     Written straight into a dense grid over the mesh's bounds: no subdivision, no row sorting.
     """
+    if len(mesh.faces) == 0:
+        return np.zeros((0, 3), np.int64)
     spacing = pitch / 2 if spacing is None else spacing
     tri = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]  # (F, 3, 3)
     lo = np.rint(mesh.bounds[0] / pitch).astype(np.int64)
@@ -93,6 +95,8 @@ def surface_voxels(mesh: trimesh.Trimesh, pitch: float, spacing: float | None = 
 def _mesh_voxels(frame: GridFrame, mesh: trimesh.Trimesh) -> np.ndarray:
     """(N, 3) local indices of the solid voxels of a mesh (surface voxels + enclosed holes filled)."""
     surface = surface_voxels(mesh, frame.pitch)
+    if len(surface) == 0:
+        return surface
     lo = surface.min(0)
     box = np.zeros(surface.max(0) - lo + 1, bool)
     box[tuple((surface - lo).T)] = True
