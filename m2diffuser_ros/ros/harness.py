@@ -121,6 +121,10 @@ class Graph:
 
     def close(self) -> None:
         self._stopping = True
+        # Nodes leave the executor first: an entity task that rclpy makes while it shuts down triggers its
+        # already destroyed guard condition and leaves "exception was never retrieved" on stderr at exit.
+        for node in list(self.nodes):
+            self.executor.remove_node(node)
         self.executor.shutdown(timeout_sec=5.0)
         self._thread.join(timeout=5.0)
         for node in list(self.nodes):
