@@ -66,21 +66,19 @@ def _box_voxels(frame: GridFrame, box: tuple[float, ...]) -> tuple[np.ndarray, n
     return np.stack([i0, i1]), mask
 
 
-def surface_voxels(mesh: trimesh.Trimesh, pitch: float, spacing: float | None = None) -> np.ndarray:
-    """(N, 3) world lattice indices (voxel centre = index * pitch) of the voxels the surface passes through.
+def _surface_grid(mesh: trimesh.Trimesh, pitch: float) -> tuple[np.ndarray, np.ndarray]:
+    """Dense bool grid of the voxels the surface passes through, over the mesh's bounds, and the world lattice
+    index (3,) of its voxel (0, 0, 0) (voxel centre = index * pitch).
 
-    Each face is sampled on a barycentric lattice whose steps are at most ``spacing`` (default pitch / 2,
-    trimesh's ``voxelize_subdivide`` edge length), so no voxel the face crosses by more than that is missed.
-    Written straight into a dense grid over the mesh's bounds: no subdivision, no row sorting.
+    Each face is sampled on a barycentric lattice with steps of at most pitch / 2 (trimesh's
+    ``voxelize_subdivide`` edge length), at a level chosen per face from its longest edge: no subdivision,
+    no row sorting. The vertices are lattice points, so the grid's faces all hold a surface voxel.
     """
-    if len(mesh.faces) == 0:
-        return np.zeros((0, 3), np.int64)
-    spacing = pitch / 2 if spacing is None else spacing
-    tri = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]  # (F, 3, 3)
     lo = np.rint(mesh.bounds[0] / pitch).astype(np.int64)
     occupied = np.zeros(np.rint(mesh.bounds[1] / pitch).astype(np.int64) - lo + 1, bool)
+    tri = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]  # (F, 3, 3)
     longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max(1)
-    levels = np.ceil(np.log2(np.maximum(longest / spacing, 1.0))).astype(int)
+    levels = np.ceil(np.log2(np.maximum(longest / (pitch / 2), 1.0))).astype(int)
     for level in np.unique(levels):
         n = 2 ** int(level)
         i, j = np.nonzero(np.add.outer(np.arange(n + 1), np.arange(n + 1)) <= n)
@@ -89,18 +87,23 @@ def surface_voxels(mesh: trimesh.Trimesh, pitch: float, spacing: float | None = 
         pts = a + (i / n)[None, :, None] * (t[:, None, 1] - a) + (j / n)[None, :, None] * (t[:, None, 2] - a)
         idx = np.rint(pts.reshape(-1, 3) / pitch).astype(np.int64) - lo
         occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return occupied, lo
+
+
+def surface_voxels(mesh: trimesh.Trimesh, pitch: float) -> np.ndarray:
+    """(N, 3) world lattice indices (voxel centre = index * pitch) of the voxels the surface passes through."""
+    if len(mesh.faces) == 0:
+        return np.zeros((0, 3), np.int64)
+    occupied, lo = _surface_grid(mesh, pitch)
     return np.argwhere(occupied) + lo
 
 
 def _mesh_voxels(frame: GridFrame, mesh: trimesh.Trimesh) -> np.ndarray:
-    """(N, 3) local indices of the solid voxels of a mesh (surface voxels + enclosed holes filled)."""
-    surface = surface_voxels(mesh, frame.pitch)
-    if len(surface) == 0:
-        return surface
-    lo = surface.min(0)
-    box = np.zeros(surface.max(0) - lo + 1, bool)
-    box[tuple((surface - lo).T)] = True
-    idx = np.argwhere(ndimage.binary_fill_holes(box)) + lo - np.rint(frame.origin / frame.pitch).astype(np.int64)
+    """(N, 3) unique local indices of the solid voxels of a mesh (surface voxels + enclosed holes filled)."""
+    if len(mesh.faces) == 0:
+        return np.zeros((0, 3), np.int64)
+    occupied, lo = _surface_grid(mesh, frame.pitch)
+    idx = np.argwhere(ndimage.binary_fill_holes(occupied)) + lo - np.rint(frame.origin / frame.pitch).astype(np.int64)
     keep = ((idx >= 0) & (idx < np.asarray(frame.shape))).all(1)
     return idx[keep]
 
@@ -123,7 +126,7 @@ def rasterize(frame: GridFrame, parts: list[Part]) -> tuple[np.ndarray, dict[str
             if part.group == "object":
                 owned.setdefault(part.owner, []).append(np.argwhere(mask) + i0)
         else:
-            idx = np.unique(_mesh_voxels(frame, part.mesh), axis=0)
+            idx = _mesh_voxels(frame, part.mesh)
             np.add.at(count, tuple(idx.T), 1)
             if part.group == "object":
                 owned.setdefault(part.owner, []).append(idx)
