@@ -30,6 +30,6 @@ expert:
   dense_points: 1024
   goal_position_tol: 0.01
   goal_rotation_tol_deg: 5.0
-batch: 12
+batch: 24               # problems planned together (a whole unit: fewer, larger tensor ops)
 tasks_per_unit: 24
 torch_threads: 1

@@ -127,6 +127,21 @@ def test_autograd_jacobian_matches_finite_differences(robot, what):
     torch.testing.assert_close(jac, _central_difference(fn, q), atol=1e-6, rtol=1e-5)
 
 
+def test_geometric_tcp_jacobian_matches_finite_differences(robot):
+    """tcp_jacobian's rows: d(TCP position)/dq, and the angular velocity w with dR/dq_k = [w_k]x R."""
+    q = home_configuration(torch.float64) + 0.3 * torch.randn(4, 10, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    J, T = robot.tcp_jacobian(q[:, None])
+    assert J.shape == (4, 1, 6, 10) and T.shape == (4, 1, 4, 4)
+    torch.testing.assert_close(T[:, 0], robot.tcp_pose(q), atol=0, rtol=0)
+    position = _central_difference(lambda x: robot.tcp_pose(x)[:3, 3], q[0])
+    R = robot.tcp_pose(q[0])[:3, :3]
+    dR = _central_difference(lambda x: robot.tcp_pose(x)[:3, :3].reshape(-1), q[0]).reshape(3, 3, 10)
+    skew = torch.einsum("ijk,lj->ilk", dR, R)  # dR/dq_k R^T = [w_k]x
+    angular = torch.stack([skew[2, 1], skew[0, 2], skew[1, 0]])
+    torch.testing.assert_close(J[0, 0], torch.cat([position, angular]), atol=1e-6, rtol=1e-5)
+    assert robot.tcp_jacobian(q.float())[0].dtype == torch.float32
+
+
 def test_surface_points_lie_on_primitives(robot):
     count = 1024
     local, frames = robot.local_surface_points(count)

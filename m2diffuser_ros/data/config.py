@@ -128,7 +128,7 @@ class DataConfig:
     scan: ScanConfig = field(default_factory=ScanConfig)
     tasks: TaskConfig = field(default_factory=TaskConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
-    batch: int = 12
+    batch: int = 24
     tasks_per_unit: int = 24
     torch_threads: int = 1
 

@@ -144,26 +144,24 @@ class Expert:
 
         q (P, S, 10), goals (P, S, 4, 4). Each step: dq = J+ e + (I - J+ J) g, where e is the 6D pose
         error, J its Jacobian (forward differences, float64) and g a step down the collision cost
-        gradient of at most ``push`` (redundancy resolution: the 10-DoF robot has 4 spare DoF)."""
+        gradient of at most ``push`` (redundancy resolution: the 10-DoF robot has 4 spare DoF).
+
+        e is the position error and the rotation error as angle x axis, the log map of goal x current^T
+        (its skew part, sin(angle) x axis, vanishes at 180 degrees and left the gripper rolled half a
+        turn off its goal). J is the TCP's geometric Jacobian (float64): the angular velocity that
+        closes a world-frame rotation error w is w itself, so the step is exact for any angle."""
         P, S = q.shape[:2]
         x = q.reshape(-1, 10).double()
         G = goals.reshape(-1, 4, 4).double()
         eye = torch.eye(10, dtype=torch.float64)
         lo, hi = self.lo.double(), self.hi.double()
-
-        def err(T):  # position error and the rotation error as angle x axis (the log map: the skew part,
-            # sin(angle) x axis, vanishes at 180 degrees and left the gripper rolled half a turn off its goal)
-            dp = G[..., :3, 3] - T[..., :3, 3]
-            w = matrix_to_axis_angle(G[..., :3, :3] @ T[..., :3, :3].transpose(-1, -2))
-            return torch.cat([dp, 0.3 * w], -1)
-
-        h = 1e-5
+        rotation_weight = torch.tensor([1.0, 1.0, 1.0, 0.3, 0.3, 0.3], dtype=torch.float64)
         for it in range(iterations):
             with torch.no_grad():
-                xs = torch.cat([x[:, None], x[:, None] + h * eye], 1)  # (B, 11, 10)
-                T = self.robot.tcp_pose(xs)
-                e0 = err(T[:, 0])
-                J = -(torch.stack([err(T[:, k + 1]) for k in range(10)], -1) - e0[..., None]) / h  # (B, 6, 10)
+                J, T = self.robot.tcp_jacobian(x)  # (B, 6, 10), (B, 4, 4)
+                w = matrix_to_axis_angle(G[..., :3, :3] @ T[..., :3, :3].transpose(-1, -2))
+                e0 = torch.cat([G[..., :3, 3] - T[..., :3, 3], w], -1) * rotation_weight
+                J = J * rotation_weight[:, None]
                 Jp = J.transpose(-1, -2) @ torch.linalg.inv(J @ J.transpose(-1, -2) + damping * torch.eye(6, dtype=torch.float64))
             step = (Jp @ e0[..., None])[..., 0]
             if it < iterations - 2:  # the last steps only close the pose error

@@ -103,6 +103,7 @@ class RobotModel:
         self.urdf_path = path
         self.urdf_text = path.read_text()
         self._chains: dict[tuple[torch.dtype, str], pk.Chain] = {}
+        self._tcp_chains: dict[tuple[torch.dtype, str], pk.SerialChain] = {}
         self._lock = threading.Lock()
         chain = self._chain(torch.float64, torch.device("cpu"))
         names = tuple(chain.get_joint_parameter_names())
@@ -176,6 +177,20 @@ class RobotModel:
     def tcp_pose(self, q: torch.Tensor, poses: torch.Tensor | None = None) -> torch.Tensor:
         """Tool centre point pose (..., 4, 4): between the fingertips, approach axis +z."""
         return self.frame_pose(q, TCP_FRAME, poses)
+
+    def tcp_jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Geometric Jacobian of the TCP in the world frame, q (..., 10) -> (..., 6, 10) with rows
+        (linear velocity, angular velocity), and the TCP pose (..., 4, 4), from one FK
+        (pytorch-kinematics ``SerialChain.jacobian``). Not differentiable through the Jacobian."""
+        check_configuration(q)
+        key = (q.dtype, str(q.device))
+        with self._lock:
+            if key not in self._tcp_chains:
+                self._tcp_chains[key] = pk.SerialChain(build_exact_chain(self.urdf_text), TCP_FRAME,
+                                                       dtype=torch.float64).to(dtype=q.dtype, device=q.device)
+            chain = self._tcp_chains[key]
+        J, T = chain.jacobian(q.reshape(-1, DOF), ret_eef_pose=True)
+        return J.reshape(*q.shape[:-1], 6, DOF), T.reshape(*q.shape[:-1], 4, 4)
 
     # ------------------------------------------------------------------ surface points
     def local_surface_points(self, count: int | None = None) -> tuple[np.ndarray, np.ndarray]:
