@@ -50,6 +50,43 @@ def test_mesh_voxels_bound_the_surface_keep_thin_shells_and_agree_with_trimesh()
     assert (count > 0).sum() >= 21 * 21 and np.unique(np.argwhere(count > 0)[:, 2]).size <= 2
 
 
+def test_batched_obstacle_and_target_distances_equal_the_per_problem_queries(robot):
+    """ProblemBatchSDF (stacked patches and target grids, one gather) against each problem's own
+    CompositeSDF and target query, values and gradients, on a batch mixing grasp problems (a patch and a
+    target each) with placement problems (neither), at points around the targets and across the room."""
+    from m2diffuser_ros.data.batch_sdf import FAR, ProblemBatchSDF
+
+    cfg = DataConfig()
+    geo = LayoutGeometry.build(generate_layout(3))
+    sampler = ProblemSampler(robot, geo, cfg.tasks)
+    grasps = [p for p in (sampler.grasp(k) for k in range(6)) if not isinstance(p, str)][:3]
+    places = [p for p in (sampler.place(k) for k in range(6)) if not isinstance(p, str)][:2]
+    problems = [grasps[0], places[0], grasps[1], places[1], grasps[2]]
+    g = torch.Generator().manual_seed(0)
+    rows = []
+    for prob in problems:  # half of the points near the problem's target or area, half anywhere in the room
+        centre = torch.as_tensor((prob.world_from_base @ prob.goals[0])[:3, 3], dtype=torch.float32)
+        near = centre + 0.25 * torch.randn(2, 300, 3, generator=g)
+        room = torch.rand(2, 300, 3, generator=g) * torch.tensor(geo.layout.room[:2] + (2.0,), dtype=torch.float32)
+        rows.append(torch.cat([near, room], 1))
+    points = torch.stack(rows).requires_grad_(True)  # (P, 2, 600, 3)
+    batch = ProblemBatchSDF(problems)
+    obstacles = batch.obstacles(geo.sdf.query(points), points)
+    targets = batch.targets(points)
+    (grad,) = torch.autograd.grad(obstacles.sum() + targets.clamp(max=1.0).sum(), points)
+    for i, prob in enumerate(problems):
+        p = points[i].detach().requires_grad_(True)
+        own = prob.obstacles.query(p)
+        own_target = prob.target[0](p) if prob.target is not None else torch.full_like(own, FAR)
+        (own_grad,) = torch.autograd.grad(own.sum() + own_target.clamp(max=1.0).sum(), p)
+        torch.testing.assert_close(obstacles[i].detach(), own.detach(), atol=1e-6, rtol=0)
+        torch.testing.assert_close(targets[i].detach(), own_target.detach(), atol=1e-5, rtol=0)
+        torch.testing.assert_close(grad[i], own_grad, atol=1e-4, rtol=0)
+    patched = sum(int(((points[i] >= lo) & (points[i] <= hi)).all(-1).sum())
+                  for i, prob in enumerate(problems) for _, lo, hi in prob.obstacles.patches)
+    assert patched > 100 and int((targets < 0.05).sum()) > 20  # patches and target grids were exercised
+
+
 @pytest.fixture(scope="module")
 def solved(robot):
     cfg = DataConfig()

@@ -7,7 +7,7 @@ from scipy import ndimage
 
 from m2diffuser_ros.scene import sdf as sdf_module
 from m2diffuser_ros.scene.crop import CropConfig
-from m2diffuser_ros.scene.sdf import SceneSDF, SDFConfig
+from m2diffuser_ros.scene.sdf import SceneSDF, SDFConfig, SDFStack
 from m2diffuser_ros.scene.synthetic import Box, Sphere, sample_scene, union_sdf
 
 V = 0.04
@@ -209,6 +209,39 @@ def test_coefficient_table_and_corner_gather_match_grid_sample_inside_and_outsid
             p = points[:5].clone().requires_grad_(True)
             (g,) = torch.autograd.grad(field.query(p).sum(), p, create_graph=True)
             torch.autograd.grad(g.sum(), p)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_sdf_stack_matches_each_grids_own_query_inside_and_outside(scene, dtype):
+    """Points of three grids (shapes and origins differ) in one stacked query: each point's value and
+    gradient equal its own grid's query, inside the box of voxel centres and outside it."""
+    _, sdf, queries, _ = scene
+    rng = np.random.default_rng(5)
+    values = sdf.values.to(dtype)
+    grids = [SceneSDF(values, sdf.origin, V),
+             SceneSDF(values[10:40, 5:30, 3:25].clone(), sdf.origin + torch.tensor([10, 5, 3]) * V, V),
+             SceneSDF(torch.as_tensor(rng.normal(0.3, 0.2, (7, 9, 5))), [0.2, -0.1, 0.4], V)]
+    grids[2] = grids[2].to(dtype=dtype)
+    stack = SDFStack(grids)
+    points = torch.tensor(rng.uniform(LOWER - 0.5, UPPER + 0.5, size=(3000, 3)), dtype=dtype)
+    which = torch.as_tensor(rng.integers(0, 3, 3000))
+    small = which == 2  # around the small grid's box, so that some points fall inside it
+    points[small] = grids[2].lower + (grids[2].upper - grids[2].lower + 0.2) * torch.rand(int(small.sum()), 3, dtype=dtype) - 0.1
+    p = points.clone().requires_grad_(True)
+    value = stack.query(p, which)
+    (grad,) = torch.autograd.grad(value.sum(), p)
+    atol = 1e-6 if dtype == torch.float32 else 1e-12
+    for g, grid in enumerate(grids):
+        mine = which == g
+        own, own_grad = grid.query_with_gradient(points[mine])
+        torch.testing.assert_close(value[mine].detach(), own, atol=atol, rtol=0)
+        torch.testing.assert_close(grad[mine], own_grad, atol=100 * atol, rtol=0)
+        outside = ((points[mine] < grid.lower) | (points[mine] > grid.upper)).any(-1)
+        assert 0 < int(outside.sum()) < int(mine.sum())  # both cases were exercised
+    with pytest.raises(ValueError, match="voxel size"):
+        SDFStack([grids[0], SceneSDF(values, sdf.origin, 2 * V)])
+    with pytest.raises(ValueError, match="grid"):
+        stack.query(points, which[:10])
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

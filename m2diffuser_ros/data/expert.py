@@ -26,6 +26,7 @@ from pytorch_kinematics.transforms import matrix_to_axis_angle
 from ..guidance.terms import chomp_hinge
 from ..robot.model import RobotModel, home_configuration
 from .base_path import resample, smooth
+from .batch_sdf import ProblemBatchSDF
 from .config import ExpertConfig
 from .problems import Problem
 from .validate import Validation, rotation_error_deg, validate_trajectories
@@ -58,6 +59,7 @@ class Expert:
         self.step = robot.step_limits(torch.float32)
         self.home = home_configuration(torch.float32)
         self._cache: dict = {}
+        self._batches: dict[tuple[int, ...], ProblemBatchSDF] = {}
 
     # ------------------------------------------------------------------ shared cost pieces
     def _world(self, problems: list[Problem]) -> torch.Tensor:
@@ -78,17 +80,22 @@ class Expert:
             n_held = 0
         Twb = self._world(problems)
         w = torch.einsum("pij,pnkj->pnki", Twb[:, :3, :3], pts) + Twb[:, None, None, :3, 3]
-        d = self._base_sdf(problems).query(w)  # one grid query for the whole batch
+        batch = self._batch(problems)
+        d = batch.obstacles(self._base_sdf(problems).query(w), w)  # one room query, then every problem's patches
         eps = torch.full((w.shape[-2],), cfg.collision_margin)
         if n_held:
             eps[-n_held:] = 0.5 * cfg.collision_margin
-        costs = []
-        for i, prob in enumerate(problems):
-            c = chomp_hinge(prob.obstacles.patched(d[i], w[i]), eps)
-            if prob.target is not None:
-                c = c + chomp_hinge(prob.target[0](w[i]), torch.full_like(eps, cfg.target_margin))
-            costs.append(c.sum(-1))
-        return torch.stack(costs)
+        cost = chomp_hinge(d, eps).sum(-1)
+        if batch.has_targets:  # FAR for the problems without one: no cost
+            cost = cost + chomp_hinge(batch.targets(w), cfg.target_margin).sum(-1)
+        return cost
+
+    def _batch(self, problems) -> ProblemBatchSDF:
+        """The stacked patches and targets of these problems, built once per problem list (a few lists per solve)."""
+        key = tuple(map(id, problems))
+        if key not in self._batches:
+            self._batches[key] = ProblemBatchSDF(problems)  # holds the problems, so their ids stay theirs
+        return self._batches[key]
 
     def _gripper(self, poses: torch.Tensor, count: int) -> torch.Tensor:
         """Extra points on the open gripper (it is what comes closest to the scene): (..., count, 3)."""
@@ -257,20 +264,21 @@ class Expert:
         pts = torch.cat([self.robot.surface_points(q, 256, poses=poses), self._gripper(poses, 128)], -2)
         Twb = self._world(problems)
         w = torch.einsum("pij,pnkj->pnki", Twb[:, :3, :3], pts) + Twb[:, None, None, :3, 3]
-        clr, ok = [], []
+        batch = self._batch(problems)
+        clr = batch.obstacles(self._base_sdf(problems).query(w), w).amin(-1)  # (P, S)
+        free = clr > self.cfg.validate_margin + 0.002
+        if batch.has_targets:
+            free &= batch.targets(w).amin(-1) > 0.002
+        ok = []
         for i, prob in enumerate(problems):
-            c = prob.obstacles.query(w[i]).amin(-1)
-            good = c > self.cfg.validate_margin + 0.002
-            if prob.target is not None:
-                good &= prob.target[0](w[i]).amin(-1) > 0.002
+            good = free[i]
             if prob.held_points is not None:
                 T = poses[i, :, self.robot.frame_index("tcp_link")]
                 h = torch.as_tensor(prob.held_points, dtype=torch.float32)
                 hw = (h @ T[:, :3, :3].transpose(-1, -2) + T[:, None, :3, 3]) @ Twb[i, :3, :3].T + Twb[i, :3, 3]
-                good &= prob.obstacles.query(hw).amin(-1) > 0.002
-            clr.append(c)
+                good = good & (prob.obstacles.query(hw).amin(-1) > 0.002)
             ok.append(good)
-        return torch.stack(clr), torch.stack(ok) & (self.robot.self_collision_distance(q, poses) > 0.005)
+        return clr, torch.stack(ok) & (self.robot.self_collision_distance(q, poses) > 0.005)
 
     def _limits_ok(self, q) -> torch.Tensor:
         return ((q >= self.lo) & (q <= self.hi)).all(-1)
@@ -332,6 +340,7 @@ class Expert:
         """Plan every problem (one layout per batch); trajectory optimization only for IK successes."""
         if not problems:
             return []
+        self._batches.clear()  # the previous batch's problems are done
         q0 = torch.as_tensor(np.stack([p.q0 for p in problems]), dtype=torch.float32)
         q_goal, q_pre, gidx, ik_ok = self.solve_ik(problems, approach_distance)
         goals = torch.stack([torch.as_tensor(p.goals[i], dtype=torch.float32) for p, i in zip(problems, gidx)])

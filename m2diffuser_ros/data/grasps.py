@@ -48,13 +48,29 @@ class ObjectSDF:
         ``boundary_min`` + distance to the box, so only the few points near the object are interpolated.
         """
         inv = torch.as_tensor(np.linalg.inv(pose), dtype=points.dtype)
-        local = points @ inv[:3, :3].T + inv[:3, 3]
+        return self.query_local(points @ inv[:3, :3].T + inv[:3, 3])
+
+    def query_local(self, local: torch.Tensor) -> torch.Tensor:
+        """``query_world`` for points (..., 3) already in the object's frame."""
         lo, hi = self.sdf.lower.to(local.dtype), self.sdf.upper.to(local.dtype)
         distance = torch.linalg.vector_norm(local - torch.maximum(torch.minimum(local, hi), lo), dim=-1) + self.boundary_min
         near = ((local >= lo) & (local <= hi)).all(-1).nonzero(as_tuple=True)
         if near[0].numel() == 0:
             return distance
         return distance.index_put(near, self.sdf.query(local[near]))
+
+
+class PlacedObjectSDF:
+    """An ObjectSDF at a world pose: ``__call__(world points (..., 3)) -> distances (...)``, the
+    inverse pose computed once (a grasp problem's target, queried at every optimisation step)."""
+
+    def __init__(self, sdf: ObjectSDF, pose: np.ndarray):
+        self.sdf, self.pose = sdf, np.asarray(pose, dtype=np.float64)
+        self.object_from_world = torch.as_tensor(np.linalg.inv(self.pose), dtype=torch.float32)  # (4, 4)
+
+    def __call__(self, points: torch.Tensor) -> torch.Tensor:
+        inv = self.object_from_world.to(points.dtype)
+        return self.sdf.query_local(points @ inv[:3, :3].T + inv[:3, 3])
 
 
 @lru_cache(maxsize=256)

@@ -17,7 +17,7 @@ from ..robot.model import RobotModel, home_configuration
 from ..tasks import TaskType
 from .base_path import BaseRoadmap
 from .config import TaskConfig
-from .grasps import grasp_candidates, object_sdf
+from .grasps import PlacedObjectSDF, grasp_candidates, object_sdf
 from .layouts import Layout
 from .objects import CATEGORIES, ObjectSpec, make_object
 from .voxels import CompositeSDF, LayoutGeometry
@@ -36,7 +36,7 @@ class Problem:
     start: (x, y, yaw) world pose of the base at the start; q0 (10,) robot-centric start.
     goals: (K, 4, 4) base-frame TCP goal candidates; retreat: (K, 3) base-frame unit directions from
     each goal to its pre-goal (approach path). obstacles: world SDF of what must keep the margin;
-    target: (sdf, pose) of the grasped object (must not be penetrated) or None.
+    target: (PlacedObjectSDF, object id) of the grasped object (must not be penetrated) or None.
     held_points: (M, 3) points of the held object in the TCP frame (placement) or None.
     """
 
@@ -140,11 +140,7 @@ class ProblemSampler:
         if len(T) == 0:
             return "no_grasp"
         obstacles = self.geo.without_object(obj.object_id)
-        osdf = object_sdf(obj.spec.category, obj.spec.seed)
-
-        def target_fn(p):
-            return osdf.query_world(p, obj.pose)
-
+        target_fn = PlacedObjectSDF(object_sdf(obj.spec.category, obj.spec.seed), obj.pose)
         free = self._gripper_free(T, obstacles.query, 0.022)
         pre = T.copy()
         pre[:, :3, 3] -= self.cfg.approach_distance * T[:, :3, 2]

@@ -506,6 +506,59 @@ class SceneSDF:
                 f"upper={[round(v, 3) for v in hi]}, dtype={self.dtype}, device={self.device})")
 
 
+class SDFStack:
+    """Several SceneSDFs of one voxel size and dtype queried in one pass (``corner_query`` with each
+    point's grid): ``query(points (M, 3), grid (M,) int64) -> (M,)``, point m in ``sdfs[grid[m]]``.
+
+    The same values and gradients as each grid's own ``query``, inside and outside its box, without a
+    Python loop over the grids (batches of planning problems that each have their own local grid).
+    """
+
+    def __init__(self, sdfs):
+        sdfs = list(sdfs)
+        if not sdfs:
+            raise ValueError("SDFStack needs at least one SceneSDF")
+        self.voxel_size, dtype, device = sdfs[0].voxel_size, sdfs[0].dtype, sdfs[0].device
+        if any(s.voxel_size != self.voxel_size or s.dtype != dtype or s.device != device for s in sdfs):
+            raise ValueError("the grids of an SDFStack must share voxel size, dtype and device, got "
+                             f"{sorted({(s.voxel_size, str(s.dtype), str(s.device)) for s in sdfs})}")
+        self._flat = torch.cat([s._grid.reshape(-1) for s in sdfs])
+        sizes = torch.tensor([s._grid.numel() for s in sdfs], dtype=torch.int64, device=device)
+        self._start = torch.cumsum(sizes, 0) - sizes  # (G,) first flat index of each grid
+        self._offset = torch.stack([s._table_offset for s in sdfs])  # (G, 3)
+        self._last = torch.stack([s._last for s in sdfs])  # (G, 3)
+        layouts = [s._corner_layout() for s in sdfs]
+        self._corner_offsets = torch.stack([c for c, _ in layouts])  # (G, 8)
+        self._vertex_strides = torch.stack([v for _, v in layouts])  # (G, 3)
+        self.lower = torch.stack([s.lower for s in sdfs])  # (G, 3) first voxel centres
+        self.upper = torch.stack([s.upper for s in sdfs])  # (G, 3) last voxel centres
+
+    def __len__(self) -> int:
+        return self._start.shape[0]
+
+    def query(self, points: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+        """Signed distances (M,) at points (M, 3), point m in grid ``grid[m]``; differentiable in the points."""
+        if points.ndim != 2 or points.shape[-1] != 3 or grid.shape != points.shape[:1]:
+            raise ValueError(f"SDFStack.query takes points (M, 3) and grid (M,), got {tuple(points.shape)} "
+                             f"and {tuple(grid.shape)}")
+        if points.dtype != self._flat.dtype or points.device != self._flat.device:
+            raise ValueError(f"SDFStack holds {self._flat.dtype} grids on {self._flat.device}, got {points.dtype} "
+                             f"points on {points.device}")
+        if points.shape[0] == 0:
+            return points.new_zeros(0)
+        differentiable = torch.is_grad_enabled() and points.requires_grad
+        with torch.no_grad():
+            last = self._last[grid]
+            u, clamped, cell, x, y, z = _cell_coordinates(points, self._offset[grid], 1.0 / self.voxel_size, last)
+            base = (cell.to(torch.int64) * self._vertex_strides[grid]).sum(-1) + self._start[grid]
+            corners = self._flat.index_select(0, (base[:, None] + self._corner_offsets[grid]).reshape(-1)).view(-1, 8)
+            value, gradient = _interpolate(points, u, clamped, last, x, y, z, cell_polynomial(*corners.unbind(-1)),
+                                           1.0 / self.voxel_size, self.voxel_size, differentiable)
+        if differentiable:
+            value = _KnownGradient.apply(points, value, gradient)
+        return value
+
+
 class PatchedSDF:
     """``patch`` inside its box of voxel centres, ``base`` elsewhere: query(points (..., 3)) -> (...).
 
