@@ -67,3 +67,16 @@ def test_scan_exports_through_the_codec_and_samples_the_model_input(layout):
     assert (seg[:4096] == 0).all() and (seg[4096:] == 1).all()
     # task points are the object, robot-centric: the object is ~1.2 m in front of the base
     assert np.allclose(mp[4096:, :2].mean(0), [1.2, 0.0], atol=0.1)
+
+
+def test_cached_surface_sampler_draws_exactly_trimeshs_points(layout):
+    """Part.surface replaces trimesh.sample.sample_surface in the scan: the same points, bit for bit
+    (the committed test sets' scans are regenerated from their seeds, not stored)."""
+    import trimesh
+
+    parts = [p for p in layout.parts if p.group == "object"][:3] + [p for p in layout.parts if p.group != "object"][:3]
+    for part in parts:
+        for count, seed in ((1, 0), (257, 11), (5000, 2**31 - 1)):
+            expected, _ = trimesh.sample.sample_surface(part.mesh, count, seed=seed)
+            assert np.array_equal(part.surface.sample(count, seed), expected)
+        assert part.surface.area == part.mesh.area and np.array_equal(part.surface.bounds, part.mesh.bounds)

@@ -17,6 +17,7 @@ import numpy as np
 import trimesh
 
 from .objects import CATEGORIES, ObjectSpec, make_object
+from .surface import SurfaceSampler
 
 FAMILIES = ("seen", "unseen")
 UNSEEN_SEED_OFFSET = 1_000_000
@@ -62,6 +63,11 @@ class Part:
     group: str
     mesh: trimesh.Trimesh
     box: tuple[float, ...] | None = None
+
+    @cached_property
+    def surface(self) -> SurfaceSampler:
+        """The mesh's surface sampler (scan simulation), built on first use."""
+        return SurfaceSampler(self.mesh)
 
 
 @dataclass(frozen=True)

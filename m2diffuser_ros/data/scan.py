@@ -12,7 +12,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-import trimesh
 
 from ..scene.crop import crop_to_base
 from ..scene.labels import LABEL_OBJECT, LABEL_PLACEMENT, LABEL_SCENE
@@ -34,22 +33,23 @@ def simulate_scan(layout: Layout, start: np.ndarray, config: ScanConfig, seed: i
     centre = np.asarray(start[:2], float)
     pts, labs = [], []
     obj_parts = [p for p in layout.parts if p.owner == target_object]
-    obj_area = sum(p.mesh.area for p in obj_parts)
+    obj_area = sum(p.surface.area for p in obj_parts)
     for part in layout.parts:
         if part.group == "floor" and not config.include_floor:
             continue
-        lo, hi = part.mesh.bounds
+        surface = part.surface  # trimesh's area-weighted sampling, the per-face arrays kept with the part
+        lo, hi = surface.bounds
         gap = np.maximum(np.maximum(lo[:2] - centre, centre - hi[:2]), 0.0)
         if np.linalg.norm(gap) > config.radius:
             continue
         is_target = part.owner == target_object
-        n = part.mesh.area * config.points_per_m2
+        n = surface.area * config.points_per_m2
         if is_target:
-            n = max(n, config.min_task_points * part.mesh.area / max(obj_area, 1e-9))
+            n = max(n, config.min_task_points * surface.area / max(obj_area, 1e-9))
         n = int(np.ceil(n))
         if n == 0:
             continue
-        p, _ = trimesh.sample.sample_surface(part.mesh, n, seed=int(rng.integers(2**31)))
+        p = surface.sample(n, int(rng.integers(2**31)))
         pts.append(p)
         labs.append(np.full(n, LABEL_OBJECT if is_target else LABEL_SCENE, np.uint32))
     points = np.concatenate(pts)
