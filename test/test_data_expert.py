@@ -82,6 +82,10 @@ def test_batched_obstacle_and_target_distances_equal_the_per_problem_queries(rob
         torch.testing.assert_close(obstacles[i].detach(), own.detach(), atol=1e-6, rtol=0)
         torch.testing.assert_close(targets[i].detach(), own_target.detach(), atol=1e-5, rtol=0)
         torch.testing.assert_close(grad[i], own_grad, atol=1e-4, rtol=0)
+    near = batch.targets(points, near_only=True).detach()
+    assert batch.near_distance > 0.04
+    exact = targets.detach() < batch.near_distance
+    assert torch.equal(near[exact], targets.detach()[exact]) and (near[~exact] >= batch.near_distance).all()
     patched = sum(int(((points[i] >= lo) & (points[i] <= hi)).all(-1).sum())
                   for i, prob in enumerate(problems) for _, lo, hi in prob.obstacles.patches)
     assert patched > 100 and int((targets < 0.05).sum()) > 20  # patches and target grids were exercised

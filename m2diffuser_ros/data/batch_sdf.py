@@ -65,8 +65,18 @@ class ProblemBatchSDF:
             distance = distance.index_put((rows[index[0]],) + index[1:], values)
         return distance
 
-    def targets(self, points: torch.Tensor) -> torch.Tensor:
-        """Target-object distances (P, ...) at points (P, ..., 3); ``FAR`` for problems without a target."""
+    @property
+    def near_distance(self) -> float:
+        """Below this distance ``targets(..., near_only=True)`` is exact: the smallest boundary value of the
+        target grids (about their margin, 6 cm)."""
+        return float(self._boundary_min.min()) if self.has_targets and self.vectorised_targets else 0.0
+
+    def targets(self, points: torch.Tensor, near_only: bool = False) -> torch.Tensor:
+        """Target-object distances (P, ...) at points (P, ..., 3); ``FAR`` for problems without a target.
+
+        near_only: ``FAR`` also beyond each target's grid box instead of the lower bound there (boundary
+        value + distance to the box), for callers whose thresholds lie below ``near_distance``: the
+        same hinge costs and tests, without the lower bound's work at every point."""
         if not self.has_targets:
             return points.new_full(points.shape[:-1], FAR)
         if not self.vectorised_targets:
@@ -79,8 +89,11 @@ class ProblemBatchSDF:
         local = torch.einsum("tij,t...j->t...i", inv[:, :3, :3], sub) + inv[:, :3, 3].view(shape + (3,))
         stack = self._target_stack
         lower, upper = stack.lower.to(local).view(shape + (3,)), stack.upper.to(local).view(shape + (3,))
-        box = torch.maximum(torch.minimum(local, upper), lower)
-        distance = torch.linalg.vector_norm(local - box, dim=-1) + self._boundary_min.to(local).view(shape)
+        if near_only:
+            distance = local.new_full(local.shape[:-1], FAR)
+        else:
+            box = torch.maximum(torch.minimum(local, upper), lower)
+            distance = torch.linalg.vector_norm(local - box, dim=-1) + self._boundary_min.to(local).view(shape)
         index = ((local >= lower) & (local <= upper)).all(-1).nonzero(as_tuple=True)
         if index[0].numel():
             distance = distance.index_put(index, stack.query(local[index], index[0]))

@@ -86,7 +86,9 @@ class Expert:
         if n_held:
             eps[-n_held:] = 0.5 * cfg.collision_margin
         cost = chomp_hinge(d, eps).sum(-1)
-        if batch.has_targets:  # FAR for the problems without one: no cost
+        if batch.has_targets and batch.near_distance > cfg.target_margin:  # the hinge is 0 beyond the margin
+            cost = cost + chomp_hinge(batch.targets(w, near_only=True), cfg.target_margin).sum(-1)
+        elif batch.has_targets:  # FAR for the problems without one: no cost
             cost = cost + chomp_hinge(batch.targets(w), cfg.target_margin).sum(-1)
         return cost
 
@@ -268,7 +270,7 @@ class Expert:
         clr = batch.obstacles(self._base_sdf(problems).query(w), w).amin(-1)  # (P, S)
         free = clr > self.cfg.validate_margin + 0.002
         if batch.has_targets:
-            free &= batch.targets(w).amin(-1) > 0.002
+            free &= batch.targets(w, near_only=batch.near_distance > 0.002).amin(-1) > 0.002
         ok = []
         for i, prob in enumerate(problems):
             good = free[i]
