@@ -1,5 +1,7 @@
 """Expert planner and validation: a small batch solves, and validation rejects broken trajectories."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -89,6 +91,8 @@ def test_batched_obstacle_and_target_distances_equal_the_per_problem_queries(rob
     patched = sum(int(((points[i] >= lo) & (points[i] <= hi)).all(-1).sum())
                   for i, prob in enumerate(problems) for _, lo, hi in prob.obstacles.patches)
     assert patched > 100 and int((targets < 0.05).sum()) > 20  # patches and target grids were exercised
+    with pytest.raises(ValueError, match="PlacedObjectSDF"):
+        ProblemBatchSDF([dataclasses.replace(grasps[0], target=(lambda p: p[..., 0], "a plain function"))])
 
 
 @pytest.fixture(scope="module")

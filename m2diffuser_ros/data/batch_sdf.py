@@ -26,10 +26,12 @@ class ProblemBatchSDF:
         patches = [(p, sdf, lo, hi) for p, prob in enumerate(self.problems) for sdf, lo, hi in prob.obstacles.patches]
         self._patch_rounds = self._rounds(patches)  # a problem's k-th patch overrides its earlier ones, as in CompositeSDF
         targets = [prob.target[0] if prob.target is not None else None for prob in self.problems]
+        for prob, t in zip(self.problems, targets):
+            if t is not None and not isinstance(t, PlacedObjectSDF):
+                raise ValueError(f"problem {prob.layout_seed}:{prob.task_seed}: a target must be a PlacedObjectSDF, "
+                                 f"got {type(t).__name__}")
         self.has_targets = any(t is not None for t in targets)
-        self.vectorised_targets = all(t is None or isinstance(t, PlacedObjectSDF) for t in targets)
-        self._targets = targets
-        if self.has_targets and self.vectorised_targets:
+        if self.has_targets:
             owners = [p for p, t in enumerate(targets) if t is not None]
             self._target_rows = torch.as_tensor(owners)
             self._target_stack = SDFStack([targets[p].sdf.sdf for p in owners])
@@ -69,7 +71,7 @@ class ProblemBatchSDF:
     def near_distance(self) -> float:
         """Below this distance ``targets(..., near_only=True)`` is exact: the smallest boundary value of the
         target grids (about their margin, 6 cm)."""
-        return float(self._boundary_min.min()) if self.has_targets and self.vectorised_targets else 0.0
+        return float(self._boundary_min.min()) if self.has_targets else 0.0
 
     def targets(self, points: torch.Tensor, near_only: bool = False) -> torch.Tensor:
         """Target-object distances (P, ...) at points (P, ..., 3); ``FAR`` for problems without a target.
@@ -79,9 +81,6 @@ class ProblemBatchSDF:
         same hinge costs and tests, without the lower bound's work at every point."""
         if not self.has_targets:
             return points.new_full(points.shape[:-1], FAR)
-        if not self.vectorised_targets:
-            return torch.stack([t(points[p]) if t is not None else points.new_full(points.shape[1:-1], FAR)
-                                for p, t in enumerate(self._targets)])
         rows = self._target_rows
         sub = points[rows]  # (T, ..., 3)
         inv = self._object_from_world.to(sub)

@@ -152,7 +152,7 @@ class Expert:
         """Damped least-squares pose refinement with collision avoidance in the null space.
 
         q (P, S, 10), goals (P, S, 4, 4). Each step: dq = J+ e + (I - J+ J) g, where e is the 6D pose
-        error, J its Jacobian (forward differences, float64) and g a step down the collision cost
+        error, J its Jacobian and g a step down the collision cost
         gradient of at most ``push`` (redundancy resolution: the 10-DoF robot has 4 spare DoF).
 
         e is the position error and the rotation error as angle x axis, the log map of goal x current^T
