@@ -86,10 +86,9 @@ class Expert:
         if n_held:
             eps[-n_held:] = 0.5 * cfg.collision_margin
         cost = chomp_hinge(d, eps).sum(-1)
-        if batch.has_targets and batch.near_distance > cfg.target_margin:  # the hinge is 0 beyond the margin
-            cost = cost + chomp_hinge(batch.targets(w, near_only=True), cfg.target_margin).sum(-1)
-        elif batch.has_targets:  # FAR for the problems without one: no cost
-            cost = cost + chomp_hinge(batch.targets(w), cfg.target_margin).sum(-1)
+        if batch.has_targets:  # FAR for the problems without one, and beyond the grids when the hinge is 0 there
+            near_only = batch.near_distance > cfg.target_margin
+            cost = cost + chomp_hinge(batch.targets(w, near_only=near_only), cfg.target_margin).sum(-1)
         return cost
 
     def _batch(self, problems) -> ProblemBatchSDF:

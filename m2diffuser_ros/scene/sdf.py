@@ -533,9 +533,6 @@ class SDFStack:
         self.lower = torch.stack([s.lower for s in sdfs])  # (G, 3) first voxel centres
         self.upper = torch.stack([s.upper for s in sdfs])  # (G, 3) last voxel centres
 
-    def __len__(self) -> int:
-        return self._start.shape[0]
-
     def query(self, points: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
         """Signed distances (M,) at points (M, 3), point m in grid ``grid[m]``; differentiable in the points."""
         if points.ndim != 2 or points.shape[-1] != 3 or grid.shape != points.shape[:1]:
