@@ -78,8 +78,8 @@ class ExpertConfig:
     """
 
     horizon: int = 50
-    ik_seeds: int = 48
-    ik_first_round_seeds: int = 16
+    ik_seeds: int = 16
+    ik_first_round_seeds: int = 0
     ik_iterations: int = 40
     ik_lr: float = 0.05
     ik_refine_iterations: int = 12
