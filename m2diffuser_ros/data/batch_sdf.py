@@ -31,6 +31,9 @@ class ProblemBatchSDF:
                 raise ValueError(f"problem {prob.layout_seed}:{prob.task_seed}: a target must be a PlacedObjectSDF, "
                                  f"got {type(t).__name__}")
         self.has_targets = any(t is not None for t in targets)
+        # below this distance targets(..., near_only=True) is exact: the smallest boundary value of the target
+        # grids (about their margin, 6 cm); fixed per batch, so the expert's steps do not recompute it
+        self.near_distance = min((t.sdf.boundary_min for t in targets if t is not None), default=0.0)
         if self.has_targets:
             owners = [p for p, t in enumerate(targets) if t is not None]
             self._target_rows = torch.as_tensor(owners)
@@ -66,12 +69,6 @@ class ProblemBatchSDF:
             values = stack.query(sub[index], index[0])
             distance = distance.index_put((rows[index[0]],) + index[1:], values)
         return distance
-
-    @property
-    def near_distance(self) -> float:
-        """Below this distance ``targets(..., near_only=True)`` is exact: the smallest boundary value of the
-        target grids (about their margin, 6 cm)."""
-        return float(self._boundary_min.min()) if self.has_targets else 0.0
 
     def targets(self, points: torch.Tensor, near_only: bool = False) -> torch.Tensor:
         """Target-object distances (P, ...) at points (P, ..., 3); ``FAR`` for problems without a target.
