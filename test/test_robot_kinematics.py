@@ -132,7 +132,7 @@ def test_geometric_tcp_jacobian_matches_finite_differences(robot):
     q = home_configuration(torch.float64) + 0.3 * torch.randn(4, 10, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
     J, T = robot.tcp_jacobian(q[:, None])
     assert J.shape == (4, 1, 6, 10) and T.shape == (4, 1, 4, 4)
-    torch.testing.assert_close(T[:, 0], robot.tcp_pose(q), atol=0, rtol=0)
+    torch.testing.assert_close(T[:, 0], robot.tcp_pose(q), atol=1e-12, rtol=0)  # pk's SerialChain vs our SerialChainFK
     position = _central_difference(lambda x: robot.tcp_pose(x)[:3, 3], q[0])
     R = robot.tcp_pose(q[0])[:3, :3]
     dR = _central_difference(lambda x: robot.tcp_pose(x)[:3, :3].reshape(-1), q[0]).reshape(3, 3, 10)
@@ -252,12 +252,12 @@ def test_posing_points_per_frame_run_equals_the_per_point_gather(robot, dtype):
     assert frame_runs(np.array([3, 3, 1, 1, 1, 3])) == ((3, 0, 2), (1, 2, 5), (3, 5, 6))
     assert frame_runs(np.array([], dtype=int)) == ()
     gen = torch.Generator().manual_seed(0)
-    q = (home_configuration(dtype) + 0.5 * torch.randn(40, 10, generator=gen, dtype=dtype)).requires_grad_(True)
+    q = (home_configuration(dtype) + 0.5 * torch.randn(300, 10, generator=gen, dtype=dtype)).requires_grad_(True)
     local, frames = robot.local_surface_points(512)
-    assert 40 * 512 >= RUNS_MIN_POINTS
+    assert 300 * 512 >= RUNS_MIN_POINTS
     local, frames_t = torch.as_tensor(local, dtype=dtype), torch.as_tensor(frames)
     poses = robot.link_poses(q)
-    weights = torch.randn(40, 512, 3, generator=gen, dtype=dtype)
+    weights = torch.randn(300, 512, 3, generator=gen, dtype=dtype)
     runs = transform_points_per_frame(poses, local, frames_t, frame_runs(frames))
     gather = transform_points_per_frame(poses, local, frames_t)
     tol = 1e-6 if dtype == torch.float32 else 1e-12
@@ -266,3 +266,58 @@ def test_posing_points_per_frame_run_equals_the_per_point_gather(robot, dtype):
     (g_gather,) = torch.autograd.grad((gather * weights).sum(), q)
     torch.testing.assert_close(g_runs, g_gather, rtol=1e-5 if dtype == torch.float32 else 1e-10, atol=1e-4 if dtype == torch.float32 else 1e-10)
     torch.testing.assert_close(robot.surface_points(q, 512), gather, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_serial_chain_fk_equals_pytorch_kinematics(robot, dtype):
+    """SerialChainFK (our link_poses) against the chain's own forward_kinematics_tensor: poses and gradients."""
+    gen = torch.Generator().manual_seed(3)
+    q = ((torch.rand(64, 10, generator=gen, dtype=torch.float64) - 0.5) * 6.0).to(dtype).requires_grad_(True)
+    chain = robot._chain(dtype, torch.device("cpu"))
+    reference = chain.forward_kinematics_tensor(q, analytical_grad=False).transpose(0, 1)  # (B, F, 4, 4), autograd
+    ours = robot.link_poses(q)
+    tol = 2e-6 if dtype == torch.float32 else 1e-13
+    torch.testing.assert_close(ours, reference, rtol=0, atol=tol)
+    weights = torch.randn(ours.shape, generator=gen, dtype=torch.float64).to(dtype)
+    (g_ref,) = torch.autograd.grad((reference * weights).sum(), q)
+    (g_ours,) = torch.autograd.grad((ours * weights).sum(), q)
+    torch.testing.assert_close(g_ours, g_ref, rtol=1e-4 if dtype == torch.float32 else 1e-11,
+                               atol=1e-3 if dtype == torch.float32 else 1e-11)
+    if dtype == torch.float64:
+        assert torch.autograd.gradcheck(lambda x: robot.link_poses(x), (q[:2].detach().clone().requires_grad_(True),))
+    with torch.no_grad():
+        torch.testing.assert_close(robot.link_poses(q), ours.detach(), rtol=0, atol=0)
+
+
+def test_serial_chain_fk_refuses_a_branching_chain():
+    import pytorch_kinematics as pk
+
+    from m2diffuser_ros.robot.serial_fk import SerialChainFK
+
+    def link(name):
+        return f'<link name="{name}"/>'
+
+    def joint(name, parent, child):
+        return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+                f'<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>')
+
+    urdf = (f'<robot name="fork">{link("root")}{link("a")}{link("b")}'
+            f'{joint("ja", "root", "a")}{joint("jb", "root", "b")}</robot>')
+    with pytest.raises(ValueError, match="serial chain"):
+        SerialChainFK(pk.build_chain_from_urdf(urdf.encode()))
+
+
+def test_posed_points_backward_equals_autograd(robot):
+    """transform_points_per_frame's one-matmul backward against autograd through the plain posing."""
+    from m2diffuser_ros.robot.model import _pose_points, frame_runs, transform_points_per_frame
+
+    gen = torch.Generator().manual_seed(4)
+    for batch, count in ((8, 512), (300, 512)):  # the gather and the per-run forward
+        q = home_configuration(torch.float64) + 0.5 * torch.randn(batch, 10, generator=gen, dtype=torch.float64)
+        poses = robot.link_poses(q).requires_grad_(True)
+        local, frames = robot.local_surface_points(count)
+        local, frames_t, runs = torch.as_tensor(local, dtype=torch.float64), torch.as_tensor(frames), frame_runs(frames)
+        weights = torch.randn(batch, count, 3, generator=gen, dtype=torch.float64)
+        (ours,) = torch.autograd.grad((transform_points_per_frame(poses, local, frames_t, runs) * weights).sum(), poses)
+        (plain,) = torch.autograd.grad((_pose_points(poses, local, frames_t, runs) * weights).sum(), poses)
+        torch.testing.assert_close(ours, plain, rtol=1e-12, atol=1e-12)

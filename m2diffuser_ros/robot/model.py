@@ -19,6 +19,7 @@ import pytorch_kinematics as pk
 import torch
 
 from .geometry import Primitive, parse_collision_primitives, sample_link_surface_points
+from .serial_fk import SerialChainFK
 
 JOINT_NAMES: tuple[str, ...] = (
     "base_x", "base_y", "base_theta",
@@ -104,6 +105,7 @@ class RobotModel:
         self.urdf_text = path.read_text()
         self._chains: dict[tuple[torch.dtype, str], pk.Chain] = {}
         self._tcp_chains: dict[tuple[torch.dtype, str], pk.SerialChain] = {}
+        self._serial_fks: dict[tuple[torch.dtype, str], SerialChainFK] = {}
         self._lock = threading.Lock()
         chain = self._chain(torch.float64, torch.device("cpu"))
         names = tuple(chain.get_joint_parameter_names())
@@ -128,6 +130,15 @@ class RobotModel:
             if key not in self._chains:
                 self._chains[key] = build_exact_chain(self.urdf_text).to(dtype=dtype, device=device)
             return self._chains[key]
+
+    def _serial_fk(self, dtype: torch.dtype, device: torch.device) -> SerialChainFK:
+        key = (dtype, str(device))
+        fk = self._serial_fks.get(key)
+        if fk is None:
+            fk = SerialChainFK(self._chain(torch.float64, torch.device("cpu")), dtype, device)
+            with self._lock:
+                self._serial_fks.setdefault(key, fk)
+        return self._serial_fks[key]
 
     def _const(self, name: str, array_fn, like: torch.Tensor) -> torch.Tensor:
         key = (name, like.dtype, str(like.device))
@@ -162,12 +173,14 @@ class RobotModel:
 
     # ------------------------------------------------------------------ kinematics
     def link_poses(self, q: torch.Tensor) -> torch.Tensor:
-        """World poses of every frame: q (..., 10) -> (..., F, 4, 4), F = len(frame_names)."""
+        """World poses of every frame: q (..., 10) -> (..., F, 4, 4), F = len(frame_names).
+
+        The chain of pytorch-kinematics evaluated by ``SerialChainFK`` (a few batched ops, analytic
+        first-order backward); equal to ``Chain.forward_kinematics_tensor`` to float rounding."""
         check_configuration(q)
         lead = q.shape[:-1]
-        flat = q.reshape(-1, DOF)
-        T = self._chain(q.dtype, q.device).forward_kinematics_tensor(flat)  # (F, B, 4, 4)
-        return T.transpose(0, 1).reshape(*lead, len(self.frame_names), 4, 4)
+        T = self._serial_fk(q.dtype, q.device)(q.reshape(-1, DOF))  # (B, F, 4, 4)
+        return T.reshape(*lead, len(self.frame_names), 4, 4)
 
     def frame_pose(self, q: torch.Tensor, frame: str, poses: torch.Tensor | None = None) -> torch.Tensor:
         """World pose (..., 4, 4) of one frame; pass ``poses`` from link_poses to reuse them."""
@@ -448,8 +461,9 @@ def build_exact_chain(urdf_text: str) -> pk.Chain:
     return pk.Chain(root, dtype=torch.float64)
 
 
-# Below this many posed points (batch x points) one gather of a pose per point is faster than a matmul per run.
-RUNS_MIN_POINTS = 8192
+# Below this many posed points (batch x points) one gather of a pose per point is faster than a matmul per run
+# (measured in session 12: gather 0.55-0.75 ms vs runs 1.0-1.3 ms at 400 x 51-64 points; runs ahead from ~200 k).
+RUNS_MIN_POINTS = 131072
 
 
 def frame_runs(frames: np.ndarray) -> tuple[tuple[int, int, int], ...]:
@@ -467,12 +481,40 @@ def transform_points_per_frame(poses: torch.Tensor, local: torch.Tensor, frames:
 
     runs: ``frame_runs(frames)``. With them, large batches pose each run of points with one matmul by
     its frame's pose instead of gathering a 4x4 pose per point (5-7x faster at 400 x 1024 points).
+    Differentiable in ``poses`` (not in ``local``) with a backward of one matmul (``_PosedPoints``).
     """
+    if poses.requires_grad and torch.is_grad_enabled() and not local.requires_grad:
+        return _PosedPoints.apply(poses, local, frames, runs)
+    return _pose_points(poses, local, frames, runs)
+
+
+def _pose_points(poses, local, frames, runs):
     if runs is None or poses[..., 0, 0, 0].numel() * local.shape[0] < RUNS_MIN_POINTS:
         posed = poses.index_select(-3, frames)  # (..., N, 4, 4); index_select is ~5x faster than fancy indexing
         return (posed[..., :3, :3] @ local.unsqueeze(-1)).squeeze(-1) + posed[..., :3, 3]
     return torch.cat([local[s:e] @ poses[..., f, :3, :3].transpose(-1, -2) + poses[..., f, None, :3, 3]
                       for f, s, e in runs], -2)
+
+
+class _PosedPoints(torch.autograd.Function):
+    """Points posed by their frames; ∂L/∂T_f[:3, :] = Σ over f's points of g_p [l_p, 1]ᵀ, one one-hot matmul
+    (autograd's index_select backward scatters a 4x4 gradient per point instead)."""
+
+    @staticmethod
+    def forward(ctx, poses, local, frames, runs):
+        ctx.save_for_backward(local, frames)
+        ctx.num_frames = poses.shape[-3]
+        return _pose_points(poses.detach(), local, frames, runs)
+
+    @staticmethod
+    def backward(ctx, grad):
+        local, frames = ctx.saved_tensors
+        homogeneous = torch.cat([local, local.new_ones(local.shape[0], 1)], -1)  # (N, 4)
+        outer = (grad[..., :, :, None] * homogeneous[:, None, :]).flatten(-2)  # (..., N, 12)
+        owner = torch.zeros(ctx.num_frames, local.shape[0], dtype=grad.dtype, device=grad.device)
+        owner[frames, torch.arange(local.shape[0], device=grad.device)] = 1.0  # (F, N) one-hot
+        rows = (owner @ outer).unflatten(-1, (3, 4))  # (..., F, 3, 4)
+        return torch.cat([rows, rows.new_zeros(*rows.shape[:-2], 1, 4)], -2), None, None, None
 
 
 # Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning
