@@ -10,6 +10,10 @@ then J - 1 chained matmuls and one matmul for all fixed frames: ~3x faster at 8 
 Backward (``_SerialChainFunction``): with world twists Ξ_k = M_k ξ̂_k M_k⁻¹ of the moved joint frames
 M_k, ∂T_f/∂q_k = Ξ_k T_f for every frame f after joint k, so ∂L/∂q_k = <Ξ_k, Σ_{f ≥ k} G_f T_fᵀ>,
 where G = ∂L/∂T. The suffix sums are one matmul. First order only (no double backward).
+
+It reads the chain's private tensors (``_static_offsets``, ``_direct_parent_idx``,
+``_joint_indices_clamped``) of the pinned pytorch-kinematics 0.10.0; test_robot_kinematics.py checks
+poses and gradients against ``forward_kinematics_tensor``, so an upgrade that changes them fails there.
 """
 
 from __future__ import annotations
