@@ -4,8 +4,8 @@
 #   docs/results/physics/regenerate.sh [EXPERT_LIMIT] [GUIDED_LIMIT]
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-EXPERT_LIMIT="${1:-20}"
-GUIDED_LIMIT="${2:-20}"
+EXPERT_LIMIT="${1:-400}"  # 400: every task of both sets (>= 300 per set and task)
+GUIDED_LIMIT="${2:-400}"
 OUT="docs/results/physics"
 EVAL=".venv/bin/m2diffuser-eval"
 [ -f "$OUT/raw.tar.gz" ] && [ ! -d "$OUT/raw" ] && tar xzf "$OUT/raw.tar.gz" -C "$OUT"
