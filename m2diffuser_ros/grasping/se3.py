@@ -1,4 +1,4 @@
-"""SE(3) helpers for grasp poses (4, 4): skew, exponential of rotation vectors, perturbations.
+"""SE(3) helpers for grasp poses (4, 4): exponential of rotation vectors, perturbations.
 
 Tangent convention (body frame): δ = (v, ω) moves H = (R, t) to (R·Exp(ω), t + R·ℓ·v), with ℓ the
 translation scale (m per tangent unit), so translation and rotation noise are both O(1) numbers.
@@ -9,13 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-
-def skew(w: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    z = torch.zeros_like(w[..., 0])
-    return torch.stack([torch.stack([z, -w[..., 2], w[..., 1]], -1),
-                        torch.stack([w[..., 2], z, -w[..., 0]], -1),
-                        torch.stack([-w[..., 1], w[..., 0], z], -1)], -2)
+from ..robot.geometry import skew
 
 
 def so3_exp(w: torch.Tensor) -> torch.Tensor:

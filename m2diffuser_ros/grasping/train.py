@@ -30,7 +30,7 @@ from .se3 import so3_exp
 
 def tangent_poses(poses: torch.Tensor, delta: torch.Tensor, translation_scale: float) -> torch.Tensor:
     """First-order H·Exp(δ) (exact value and gradient at δ = 0, twice differentiable)."""
-    from .se3 import skew
+    from ..robot.geometry import skew
 
     out = torch.zeros_like(poses)
     R = poses[..., :3, :3]

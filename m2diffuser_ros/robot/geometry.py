@@ -11,6 +11,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 from scipy.spatial.transform import Rotation
 
 
@@ -99,6 +100,14 @@ class Primitive:
             radii = np.full(len(grid), float(np.linalg.norm(cell) / 2.0))
         world = centres @ self.transform[:3, :3].T + self.transform[:3, 3]
         return np.concatenate([world, radii[:, None]], -1)
+
+
+def skew(w: torch.Tensor) -> torch.Tensor:
+    """(..., 3) -> (..., 3, 3) cross-product matrices."""
+    z = torch.zeros_like(w[..., 0])
+    return torch.stack([torch.stack([z, -w[..., 2], w[..., 1]], -1),
+                        torch.stack([w[..., 2], z, -w[..., 0]], -1),
+                        torch.stack([-w[..., 1], w[..., 0], z], -1)], -2)
 
 
 def _origin_to_matrix(element: ET.Element | None) -> np.ndarray:

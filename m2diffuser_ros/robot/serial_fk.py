@@ -21,7 +21,9 @@ from __future__ import annotations
 import pytorch_kinematics as pk
 import torch
 
-_FIXED, _REVOLUTE, _PRISMATIC = 0, 1, 2  # pytorch-kinematics' joint_type_indices
+from .geometry import skew
+
+_FIXED, _REVOLUTE = 0, 1  # pytorch-kinematics' joint_type_indices (2: prismatic)
 
 
 class SerialChainFK:
@@ -37,9 +39,10 @@ class SerialChainFK:
         eye = torch.eye(4, dtype=torch.float64)
         anchor, relative = [], []  # per frame: slot of its nearest moved ancestor (0: the world) and the pose in it
         movable = [f for f in range(len(parent)) if kind[f] != _FIXED]
+        slot = {f: k + 1 for k, f in enumerate(movable)}
         for f, p in enumerate(parent):
             if kind[f] != _FIXED:
-                anchor.append(movable.index(f) + 1)
+                anchor.append(slot[f])
                 relative.append(eye)
             elif p < 0:
                 anchor.append(0)
@@ -56,7 +59,7 @@ class SerialChainFK:
             E = torch.zeros(4, 4, 4, dtype=torch.float64)  # E0 + sin·E1 + (1 - cos)·E2 + q·E3 = exp(ξ̂ q)
             E[0] = eye
             if kind[f] == _REVOLUTE:
-                K = torch.tensor([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=torch.float64)
+                K = skew(a)
                 E[1, :3, :3], E[2, :3, :3] = K, K @ K
             else:
                 E[3, :3, 3] = a
@@ -80,8 +83,7 @@ class SerialChainFK:
         """q (B, n_joints) -> (B, F, 4, 4); differentiable in q (analytic first-order backward)."""
         if q.requires_grad and torch.is_grad_enabled():
             return _SerialChainFunction.apply(q, self)
-        with torch.no_grad():
-            return self._forward(q)[0]
+        return self._forward(q)[0]
 
     def _forward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(poses (B, F, 4, 4), moved joint frames (B, J, 4, 4))."""
