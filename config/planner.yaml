@@ -35,6 +35,10 @@ polish:                 # trajectory optimisation after sampling (planner/polish
   upright_weight: 0.2   # place: + w * (1 - cos tilt) of the held object
   trajectory_iterations: 10  # Adam on the guidance costs + the end objective over the whole trajectory
   trajectory_learning_rate: 0.005
+  snap_iterations: 4    # grasp: damped least squares putting the last waypoint exactly on the nearest grasp (not goal: more collisions)
+  approach_waypoints: 6 # grasp: the TCP of the 6 waypoints before the last on the final pose's approach line (the expert's)
+  approach_distance: 0.1  # m back along -z at the first of them
+  approach_iterations: 4
   reparametrize: true   # resample uniformly in the step-limit norm (fixes step-limit violations exactly)
 validity:
   surface_points: 1024

@@ -8,7 +8,16 @@ import pytest
 import torch
 
 from m2diffuser_ros.guidance.config import GuidanceConfig
-from m2diffuser_ros.planner.polish import PolishConfig, polish, reparametrize_uniform, smoothstep_blend
+from m2diffuser_ros.planner.polish import (
+    PolishConfig,
+    approach_line,
+    nearest_grasp_pose,
+    polish,
+    reach_tcp_poses,
+    reparametrize_uniform,
+    rotation_error_vector,
+    smoothstep_blend,
+)
 from m2diffuser_ros.planner.task_error import goal_errors
 from m2diffuser_ros.robot import RobotModel, home_configuration
 from m2diffuser_ros.scene.sdf import SceneSDF
@@ -53,6 +62,36 @@ def test_smoothstep_blend_moves_only_the_end():
     assert (steps >= 0).all() and steps[:, 0].abs().max() < steps[:, 24].abs().max()
 
 
+def test_approach_line_puts_the_last_waypoints_on_the_final_approach_axis():
+    robot = RobotModel()
+    gen = torch.Generator().manual_seed(1)
+    q = home_configuration(torch.float64)[None, None].repeat(2, 50, 1)
+    q = q + 0.03 * torch.randn(q.shape, generator=gen, dtype=torch.float64)
+    q[..., :2] += torch.linspace(0.0, 1.5, 50, dtype=torch.float64)[None, :, None]
+    out = approach_line(robot, q, waypoints=6, distance=0.1, iterations=5)
+    torch.testing.assert_close(out[:, :43], q[:, :43], rtol=0, atol=0)  # before the line, and q0
+    torch.testing.assert_close(out[:, -1], q[:, -1], rtol=0, atol=0)  # the end pose itself
+    tcp = robot.tcp_pose(out)
+    final = tcp[:, -1]
+    for j in range(1, 7):  # waypoint H-1-j at j/6 of 10 cm back along -z, the final orientation
+        want = final[:, :3, 3] - (0.1 * j / 6) * final[:, :3, 2]
+        assert (tcp[:, -1 - j, :3, 3] - want).norm(dim=-1).max() < 1e-4
+        assert (tcp[:, -1 - j, :3, :3] - final[:, :3, :3]).norm(dim=(-1, -2)).max() < 1e-4
+    limits = robot.joint_limits(torch.float64)
+    assert ((out >= limits[:, 0]) & (out <= limits[:, 1])).all()
+    assert approach_line(robot, q, waypoints=0, distance=0.1, iterations=5) is q
+
+
+def test_rotation_error_vector_is_sin_theta_times_the_axis():
+    axis = torch.tensor([0.3, -0.5, 0.8], dtype=torch.float64)
+    axis = axis / axis.norm()
+    theta = 0.4
+    K = torch.tensor([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], dtype=torch.float64)
+    turn = torch.eye(3, dtype=torch.float64) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
+    start = torch.linalg.qr(torch.randn(3, 3, generator=torch.Generator().manual_seed(2), dtype=torch.float64))[0]
+    torch.testing.assert_close(rotation_error_vector(start, turn @ start), np.sin(theta) * axis)
+
+
 @pytest.fixture(scope="module")
 def free_problem():
     robot = RobotModel()
@@ -87,9 +126,29 @@ def test_polish_reaches_a_missed_goal_without_moving_q0(free_problem):
     assert info["path_length_steps"].shape == (2,)
 
 
+def test_reach_tcp_poses_lands_on_the_goal_and_the_nearest_grasp_is_found(free_problem):
+    robot, observation, task, q = free_problem
+    goal = torch.as_tensor(task.goal_pose).expand(2, 4, 4)
+    reached = reach_tcp_poses(robot, q[:, -1], goal, iterations=4)
+    after = goal_errors(robot.tcp_pose(reached).numpy(), task)
+    assert after["position_error_m"].max() < 1e-3 and after["orientation_error_deg"].max() < 0.1, after
+    limits = robot.joint_limits(torch.float64)
+    assert ((reached >= limits[:, 0]) & (reached <= limits[:, 1])).all()
+    # the nearest of the candidates, a finger-swapped one counting as the same grasp
+    tcp = robot.tcp_pose(q[:, -1])
+    near, far = tcp[0].clone(), tcp[0].clone()
+    near[:3, 3] += torch.tensor([0.05, 0.0, 0.0], dtype=torch.float64)
+    near[:3, :2] *= -1.0  # the same grasp with the fingers swapped
+    far[:3, 3] += torch.tensor([0.0, 0.4, 0.0], dtype=torch.float64)
+    target = nearest_grasp_pose(tcp, torch.stack([far, near]).numpy(), rotation_weight=0.05)
+    torch.testing.assert_close(target[:, :3, 3], near[:3, 3].expand(2, 3))
+    torch.testing.assert_close(target[0, :3, :3], tcp[0, :3, :3])  # the swap that matches the TCP
+
+
 def test_polish_disabled_stages_leave_the_trajectory_alone(free_problem):
     robot, observation, task, q = free_problem
-    config = PolishConfig(end_iterations=0, trajectory_iterations=0, reparametrize=False)
+    config = PolishConfig(end_iterations=0, trajectory_iterations=0, snap_iterations=0, approach_waypoints=0,
+                          reparametrize=False)
     out, _ = polish(robot, GuidanceConfig(), config, q, observation, task)
     torch.testing.assert_close(out, q)
 
@@ -99,6 +158,11 @@ def test_polish_config_rejects_bad_values():
         PolishConfig(end_iterations=-1)
     with pytest.raises(ValueError, match="learning rates"):
         PolishConfig(end_learning_rate=0.0)
+    with pytest.raises(ValueError, match="approach"):
+        PolishConfig(approach_waypoints=-1)
+    with pytest.raises(ValueError, match="approach_distance"):
+        PolishConfig(approach_distance=0.0)
+
 
 
 @pytest.mark.slow

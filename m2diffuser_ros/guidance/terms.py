@@ -280,7 +280,7 @@ def pose_distance_sq(poses: torch.Tensor, targets: torch.Tensor, rotation_weight
     return position + rotation_weight * rotation, position
 
 
-def _flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
+def flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
     """The same parallel-jaw grasp with the fingers swapped: rotate 180° about the approach (z)."""
     flip = torch.diag(torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=poses.dtype, device=poses.device))
     return poses @ flip
@@ -299,7 +299,7 @@ class AnalyticGraspEnergy(WeightedTerm):
 
     def __call__(self, kin: TrajectoryKinematics, observation, task: GraspTask) -> TermValue:
         dtype, device = kin.q.dtype, kin.q.device
-        cands = kin.cached("grasp_cands", lambda: (lambda c: torch.cat([c, _flip_about_approach(c)]))(
+        cands = kin.cached("grasp_cands", lambda: (lambda c: torch.cat([c, flip_about_approach(c)]))(
             torch.as_tensor(task.grasp_poses, dtype=dtype, device=device)))
         tcp = kin.final_tcp
         d, pos = pose_distance_sq(tcp, cands, self.rotation_weight)  # (B, 2K)

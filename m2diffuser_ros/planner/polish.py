@@ -1,18 +1,28 @@
 """Trajectory polish after the last denoising step — our addition to the paper's Alg. 2.
 
 The guided sampler leaves the final waypoint centimetres and degrees off the task and can exceed
-the per-waypoint step limits. Three cheap stages close that gap, batched over the candidates:
+the per-waypoint step limits. Cheap stages close that gap, batched over the candidates:
 
 1. **End waypoint**: Adam on q_{H-1} alone (FK of B configurations) against the task's pose target
    (goal: position² + w·rotation² to the goal pose; grasp / place: the guidance energy of the task,
-   i.e. the nearest candidate grasp or the placement chamfer, plus an upright term for placement) plus the joint limits and the scene
-   collision of that waypoint. The change Δ is blended into the trajectory with a smoothstep
+   i.e. the nearest candidate grasp or the placement chamfer, plus an upright term for placement)
+   plus the joint limits and the scene collision of that waypoint. The change Δ is blended into the trajectory with a smoothstep
    s²(3 - 2s) over the horizon (zero at q0, zero velocity at both ends).
 2. **Whole trajectory**: a few Adam iterations on the guidance costs (collision, smoothness,
    limits, self-collision) plus the end-waypoint objective of stage 1, waypoint 0 fixed.
-3. **Re-parametrisation**: each path is resampled uniformly in the step-limit norm
+3. **Snap** (grasping): damped least squares puts q_{H-1} exactly on the nearest candidate grasp
+   (the costs above trade a centimetre of it for clearance, and the fingers then close beside the
+   object), blended in like stage 1. Not for goal reaching: an exact goal pose near its support
+   collides more often than the tolerance gains.
+4. **Approach line** (grasping): the TCP of the last ``approach_waypoints`` waypoints before the
+   end is put on the straight line from the final TCP pose back along its approach axis,
+   ``approach_distance`` at the first of them, orientation held — the expert's approach — so the
+   open fingers slide onto the object instead of sweeping it away.
+5. **Re-parametrisation**: each path is resampled uniformly in the step-limit norm
    max_j |Δq_j| / limit_j. The path itself does not change, and since that norm obeys the triangle
    inequality, every step then respects the limits whenever the path's length is ≤ H - 1 steps.
+
+The validity check (planner.validity) judges the result; nothing here assumes a stage succeeded.
 """
 
 from __future__ import annotations
@@ -24,9 +34,9 @@ import torch
 from ..guidance.config import GuidanceConfig
 from ..guidance.objective import weighted_total
 from ..guidance.state import TrajectoryKinematics
-from ..guidance.terms import pose_distance_sq
+from ..guidance.terms import flip_about_approach, pose_distance_sq
 from ..robot import RobotModel
-from ..tasks import GoalTask, PlaceTask
+from ..tasks import GoalTask, GraspTask, PlaceTask
 
 
 @dataclass(frozen=True)
@@ -38,8 +48,12 @@ class PolishConfig:
     rotation_weight: w of the goal pose error |Δp|² + w·||R - R*||²_F / 4 (per unit of 1 - cos θ).
     upright_weight: placement: weight of 1 - cos(tilt) of the held object's up axis, added to the energy.
     trajectory_iterations: Adam steps on the costs + end objective over the whole trajectory (0 skips them).
-    trajectory_learning_rate (rad or m): step size of those. reparametrize: resample each path uniformly
-    in the step-limit norm."""
+    trajectory_learning_rate (rad or m): step size of those.
+    snap_iterations: grasping: damped least-squares steps taking the last waypoint exactly onto the nearest
+    grasp after the trajectory steps (0: none), blended in like the end stage.
+    approach_waypoints: grasping: waypoints before the last put on the final pose's approach line (0: off).
+    approach_distance (m): how far back along it the first of them lies. approach_iterations: damped
+    least-squares steps for that. reparametrize: resample each path uniformly in the step-limit norm."""
 
     enabled: bool = True
     end_iterations: int = 100
@@ -50,11 +64,19 @@ class PolishConfig:
     upright_weight: float = 0.2
     trajectory_iterations: int = 10
     trajectory_learning_rate: float = 0.005
+    snap_iterations: int = 4
+    approach_waypoints: int = 6
+    approach_distance: float = 0.1
+    approach_iterations: int = 4
     reparametrize: bool = True
 
     def __post_init__(self):
-        if self.end_iterations < 0 or self.trajectory_iterations < 0 or self.end_surface_points < 1:
-            raise ValueError(f"polish iterations must be >= 0 and end_surface_points >= 1, got {self}")
+        counts = (self.end_iterations, self.trajectory_iterations, self.snap_iterations,
+                  self.approach_waypoints, self.approach_iterations)
+        if min(counts) < 0 \
+                or self.end_surface_points < 1 or self.approach_distance <= 0:
+            raise ValueError(f"polish iterations and approach waypoints must be >= 0, end_surface_points >= 1 and "
+                             f"approach_distance > 0, got {self}")
         if min(self.end_learning_rate, self.end_final_learning_rate) <= 0 or self.trajectory_learning_rate <= 0 \
                 or min(self.rotation_weight, self.upright_weight) < 0:
             raise ValueError(f"polish learning rates must be > 0 and the rotation and upright weights >= 0, got {self}")
@@ -97,6 +119,54 @@ def reparametrize_uniform(q: torch.Tensor, step_limits: torch.Tensor) -> tuple[t
     out = lo_q + w[..., None] * (hi_q - lo_q)
     out[:, 0], out[:, -1] = q[:, 0], q[:, -1]
     return out, length
+
+
+def rotation_error_vector(rotation: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """(..., 3) world rotation vector taking rotations (..., 3, 3) toward targets (..., 3, 3):
+    ½ Σ_k r_k × r*_k over the columns, equal to sin θ · axis (exact direction, magnitude sin θ)."""
+    return 0.5 * torch.cross(rotation, target, dim=-2).sum(-1)
+
+
+def reach_tcp_poses(robot: RobotModel, q: torch.Tensor, target: torch.Tensor, iterations: int,
+                    damping: float = 0.05) -> torch.Tensor:
+    """Configurations q (N, 10) moved toward TCP poses target (N, 4, 4): damped least squares on the
+    whole-body TCP Jacobian from each configuration (the smallest joint change), clamped to the limits."""
+    limits = robot.joint_limits(q.dtype, q.device)
+    eye = torch.eye(6, dtype=q.dtype, device=q.device)
+    for _ in range(iterations):
+        jacobian, tcp = robot.tcp_jacobian(q)  # (N, 6, 10), (N, 4, 4)
+        error = torch.cat([target[:, :3, 3] - tcp[:, :3, 3], rotation_error_vector(tcp[:, :3, :3], target[:, :3, :3])], -1)
+        jjt = jacobian @ jacobian.transpose(-1, -2) + damping**2 * eye
+        q = q + (jacobian.transpose(-1, -2) @ torch.linalg.solve(jjt, error[..., None]))[..., 0]
+        q = torch.maximum(torch.minimum(q, limits[:, 1]), limits[:, 0])
+    return q
+
+
+def approach_line(robot: RobotModel, q: torch.Tensor, waypoints: int, distance: float, iterations: int) -> torch.Tensor:
+    """q (B, H, 10) with the TCP of waypoints H-1-j, j = 1..waypoints, moved onto the line from the final
+    TCP pose back along its approach axis (-z): j·distance/waypoints back, the final orientation held
+    (``reach_tcp_poses``). Waypoints 0 and H-1 never move."""
+    batch, horizon, dof = q.shape
+    waypoints = min(waypoints, horizon - 2)
+    if waypoints <= 0:
+        return q
+    final = robot.tcp_pose(q[:, -1])  # (B, 4, 4)
+    back = distance * torch.arange(waypoints, 0, -1, dtype=q.dtype, device=q.device) / waypoints  # j = W..1
+    target = final[:, None].repeat(1, waypoints, 1, 1)  # (B, W, 4, 4)
+    target[..., :3, 3] -= back[None, :, None] * final[:, None, :3, 2]
+    moved = reach_tcp_poses(robot, q[:, horizon - 1 - waypoints:horizon - 1].reshape(-1, dof),
+                            target.reshape(-1, 4, 4), iterations)
+    out = q.clone()
+    out[:, horizon - 1 - waypoints:horizon - 1] = moved.reshape(batch, waypoints, dof)
+    return out
+
+
+def nearest_grasp_pose(tcp: torch.Tensor, grasp_poses, rotation_weight: float) -> torch.Tensor:
+    """(B, 4, 4): per TCP pose (B, 4, 4) the nearest of the candidate grasps (K, 4, 4) in position² +
+    w·rotation², each also taken finger-swapped (the grasp energy's distance)."""
+    grasps = torch.as_tensor(grasp_poses, dtype=tcp.dtype, device=tcp.device)
+    grasps = torch.cat([grasps, flip_about_approach(grasps)])
+    return grasps[pose_distance_sq(tcp, grasps, rotation_weight)[0].argmin(-1)]
 
 
 def _end_schedule(config: PolishConfig, i: int) -> float:
@@ -153,6 +223,11 @@ def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q:
             (costs + end).sum().backward()
             optimizer.step()
         q = torch.cat([q[:, :1], moving.detach()], 1)
+    if config.snap_iterations and isinstance(task, GraspTask):
+        target = nearest_grasp_pose(robot.tcp_pose(q[:, -1]), task.grasp_poses, guidance.grasp.rotation_weight)
+        q = smoothstep_blend(q, reach_tcp_poses(robot, q[:, -1], target, config.snap_iterations) - q[:, -1])
+    if config.approach_waypoints and isinstance(task, GraspTask):
+        q = approach_line(robot, q, config.approach_waypoints, config.approach_distance, config.approach_iterations)
     step_limits = robot.step_limits(q.dtype, q.device)
     if config.reparametrize:
         q, length = reparametrize_uniform(q, step_limits)

@@ -497,7 +497,8 @@ def _pose_points(poses, local, frames, runs):
 
 
 class _PosedPoints(torch.autograd.Function):
-    """Points posed by their frames; ∂L/∂T_f[:3, :] = Σ over f's points of g_p [l_p, 1]ᵀ, one one-hot matmul
+    """Points posed by their frames; ∂L/∂T_f[:3, :] = Σ over f's points of g_p [l_p, 1]ᵀ: one matmul of the
+    gradients (..., 3, N) by the homogeneous points spread into their frames' columns (N, F·4)
     (autograd's index_select backward scatters a 4x4 gradient per point instead)."""
 
     @staticmethod
@@ -509,12 +510,14 @@ class _PosedPoints(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad):
         local, frames = ctx.saved_tensors
-        homogeneous = torch.cat([local, local.new_ones(local.shape[0], 1)], -1)  # (N, 4)
-        outer = (grad[..., :, :, None] * homogeneous[:, None, :]).flatten(-2)  # (..., N, 12)
-        owner = torch.zeros(ctx.num_frames, local.shape[0], dtype=grad.dtype, device=grad.device)
-        owner[frames, torch.arange(local.shape[0], device=grad.device)] = 1.0  # (F, N) one-hot
-        rows = (owner @ outer).unflatten(-1, (3, 4))  # (..., F, 3, 4)
-        return torch.cat([rows, rows.new_zeros(*rows.shape[:-2], 1, 4)], -2), None, None, None
+        count, num_frames = local.shape[0], ctx.num_frames
+        spread = grad.new_zeros(count, num_frames, 4)  # row p: [l_p, 1] in the columns of p's frame
+        spread[torch.arange(count, device=grad.device), frames, :3] = local.to(grad.dtype)
+        spread[torch.arange(count, device=grad.device), frames, 3] = 1.0
+        rows = (grad.transpose(-1, -2) @ spread.view(count, num_frames * 4)).unflatten(-1, (num_frames, 4))
+        out = grad.new_zeros(*grad.shape[:-2], num_frames, 4, 4)
+        out[..., :3, :] = rows.transpose(-2, -3)  # (..., 3, F, 4) -> (..., F, 3, 4)
+        return out, None, None, None
 
 
 # Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning
