@@ -280,10 +280,11 @@ def pose_distance_sq(poses: torch.Tensor, targets: torch.Tensor, rotation_weight
     return position + rotation_weight * rotation, position
 
 
-def flip_about_approach(poses: torch.Tensor) -> torch.Tensor:
-    """The same parallel-jaw grasp with the fingers swapped: rotate 180° about the approach (z)."""
+def with_finger_swaps(poses: torch.Tensor) -> torch.Tensor:
+    """Grasps (K, 4, 4) followed by the same grasps with the fingers swapped (2K, 4, 4): a parallel-jaw
+    grasp is symmetric under a half turn about its approach (z)."""
     flip = torch.diag(torch.tensor([-1.0, -1.0, 1.0, 1.0], dtype=poses.dtype, device=poses.device))
-    return poses @ flip
+    return torch.cat([poses, poses @ flip])
 
 
 @dataclass(frozen=True)
@@ -299,8 +300,8 @@ class AnalyticGraspEnergy(WeightedTerm):
 
     def __call__(self, kin: TrajectoryKinematics, observation, task: GraspTask) -> TermValue:
         dtype, device = kin.q.dtype, kin.q.device
-        cands = kin.cached("grasp_cands", lambda: (lambda c: torch.cat([c, flip_about_approach(c)]))(
-            torch.as_tensor(task.grasp_poses, dtype=dtype, device=device)))
+        cands = kin.cached("grasp_cands", lambda: with_finger_swaps(torch.as_tensor(task.grasp_poses, dtype=dtype,
+                                                                                      device=device)))
         tcp = kin.final_tcp
         d, pos = pose_distance_sq(tcp, cands, self.rotation_weight)  # (B, 2K)
         energy, best = d.min(dim=-1)

@@ -6,8 +6,8 @@ the per-waypoint step limits. Cheap stages close that gap, batched over the cand
 1. **End waypoint**: Adam on q_{H-1} alone (FK of B configurations) against the task's pose target
    (goal: position² + w·rotation² to the goal pose; grasp / place: the guidance energy of the task,
    i.e. the nearest candidate grasp or the placement chamfer, plus an upright term for placement)
-   plus the joint limits and the scene collision of that waypoint. The change Δ is blended into the trajectory with a smoothstep
-   s²(3 - 2s) over the horizon (zero at q0, zero velocity at both ends).
+   plus the joint limits and the scene collision of that waypoint. The change Δ is blended into the
+   trajectory with a smoothstep s²(3 - 2s) over the horizon (zero at q0, zero velocity at both ends).
 2. **Whole trajectory**: a few Adam iterations on the guidance costs (collision, smoothness,
    limits, self-collision) plus the end-waypoint objective of stage 1, waypoint 0 fixed.
 3. **Snap** (grasping): damped least squares puts q_{H-1} exactly on the nearest candidate grasp
@@ -34,7 +34,7 @@ import torch
 from ..guidance.config import GuidanceConfig
 from ..guidance.objective import weighted_total
 from ..guidance.state import TrajectoryKinematics
-from ..guidance.terms import flip_about_approach, pose_distance_sq
+from ..guidance.terms import pose_distance_sq, with_finger_swaps
 from ..robot import RobotModel
 from ..tasks import GoalTask, GraspTask, PlaceTask
 
@@ -50,7 +50,8 @@ class PolishConfig:
     trajectory_iterations: Adam steps on the costs + end objective over the whole trajectory (0 skips them).
     trajectory_learning_rate (rad or m): step size of those.
     snap_iterations: grasping: damped least-squares steps taking the last waypoint exactly onto the nearest
-    grasp after the trajectory steps (0: none), blended in like the end stage.
+    of the task's candidate grasps (whichever grasp energy guided) after the trajectory steps (0: none),
+    blended in like the end stage.
     approach_waypoints: grasping: waypoints before the last put on the final pose's approach line (0: off).
     approach_distance (m): how far back along it the first of them lies. approach_iterations: damped
     least-squares steps for that. reparametrize: resample each path uniformly in the step-limit norm."""
@@ -73,8 +74,7 @@ class PolishConfig:
     def __post_init__(self):
         counts = (self.end_iterations, self.trajectory_iterations, self.snap_iterations,
                   self.approach_waypoints, self.approach_iterations)
-        if min(counts) < 0 \
-                or self.end_surface_points < 1 or self.approach_distance <= 0:
+        if min(counts) < 0 or self.end_surface_points < 1 or self.approach_distance <= 0:
             raise ValueError(f"polish iterations and approach waypoints must be >= 0, end_surface_points >= 1 and "
                              f"approach_distance > 0, got {self}")
         if min(self.end_learning_rate, self.end_final_learning_rate) <= 0 or self.trajectory_learning_rate <= 0 \
@@ -164,8 +164,7 @@ def approach_line(robot: RobotModel, q: torch.Tensor, waypoints: int, distance: 
 def nearest_grasp_pose(tcp: torch.Tensor, grasp_poses, rotation_weight: float) -> torch.Tensor:
     """(B, 4, 4): per TCP pose (B, 4, 4) the nearest of the candidate grasps (K, 4, 4) in position² +
     w·rotation², each also taken finger-swapped (the grasp energy's distance)."""
-    grasps = torch.as_tensor(grasp_poses, dtype=tcp.dtype, device=tcp.device)
-    grasps = torch.cat([grasps, flip_about_approach(grasps)])
+    grasps = with_finger_swaps(torch.as_tensor(grasp_poses, dtype=tcp.dtype, device=tcp.device))
     return grasps[pose_distance_sq(tcp, grasps, rotation_weight)[0].argmin(-1)]
 
 
