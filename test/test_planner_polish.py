@@ -15,7 +15,6 @@ from m2diffuser_ros.planner.polish import (
     polish,
     reach_tcp_poses,
     reparametrize_uniform,
-    rotation_error_vector,
     smoothstep_blend,
 )
 from m2diffuser_ros.planner.task_error import goal_errors
@@ -80,16 +79,6 @@ def test_approach_line_puts_the_last_waypoints_on_the_final_approach_axis():
     limits = robot.joint_limits(torch.float64)
     assert ((out >= limits[:, 0]) & (out <= limits[:, 1])).all()
     assert approach_line(robot, q, waypoints=0, distance=0.1, iterations=5) is q
-
-
-def test_rotation_error_vector_is_sin_theta_times_the_axis():
-    axis = torch.tensor([0.3, -0.5, 0.8], dtype=torch.float64)
-    axis = axis / axis.norm()
-    theta = 0.4
-    K = torch.tensor([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], dtype=torch.float64)
-    turn = torch.eye(3, dtype=torch.float64) + np.sin(theta) * K + (1 - np.cos(theta)) * K @ K
-    start = torch.linalg.qr(torch.randn(3, 3, generator=torch.Generator().manual_seed(2), dtype=torch.float64))[0]
-    torch.testing.assert_close(rotation_error_vector(start, turn @ start), np.sin(theta) * axis)
 
 
 @pytest.fixture(scope="module")

@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from pytorch_kinematics.transforms import matrix_to_axis_angle
 
 from ..guidance.config import GuidanceConfig
 from ..guidance.objective import weighted_total
@@ -121,21 +122,17 @@ def reparametrize_uniform(q: torch.Tensor, step_limits: torch.Tensor) -> tuple[t
     return out, length
 
 
-def rotation_error_vector(rotation: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """(..., 3) world rotation vector taking rotations (..., 3, 3) toward targets (..., 3, 3):
-    ½ Σ_k r_k × r*_k over the columns, equal to sin θ · axis (exact direction, magnitude sin θ)."""
-    return 0.5 * torch.cross(rotation, target, dim=-2).sum(-1)
-
-
 def reach_tcp_poses(robot: RobotModel, q: torch.Tensor, target: torch.Tensor, iterations: int,
                     damping: float = 0.05) -> torch.Tensor:
     """Configurations q (N, 10) moved toward TCP poses target (N, 4, 4): damped least squares on the
-    whole-body TCP Jacobian from each configuration (the smallest joint change), clamped to the limits."""
+    whole-body TCP Jacobian from each configuration (the smallest joint change), clamped to the limits.
+    The rotation error is the log map of target · currentᵀ, as in the expert's ``refine``."""
     limits = robot.joint_limits(q.dtype, q.device)
     eye = torch.eye(6, dtype=q.dtype, device=q.device)
     for _ in range(iterations):
         jacobian, tcp = robot.tcp_jacobian(q)  # (N, 6, 10), (N, 4, 4)
-        error = torch.cat([target[:, :3, 3] - tcp[:, :3, 3], rotation_error_vector(tcp[:, :3, :3], target[:, :3, :3])], -1)
+        rotation = matrix_to_axis_angle(target[:, :3, :3] @ tcp[:, :3, :3].transpose(-1, -2))  # world frame, as J's rows
+        error = torch.cat([target[:, :3, 3] - tcp[:, :3, 3], rotation], -1)
         jjt = jacobian @ jacobian.transpose(-1, -2) + damping**2 * eye
         q = q + (jacobian.transpose(-1, -2) @ torch.linalg.solve(jjt, error[..., None]))[..., 0]
         q = torch.maximum(torch.minimum(q, limits[:, 1]), limits[:, 0])
@@ -222,10 +219,10 @@ def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q:
             (costs + end).sum().backward()
             optimizer.step()
         q = torch.cat([q[:, :1], moving.detach()], 1)
-    if config.snap_iterations and isinstance(task, GraspTask):
-        target = nearest_grasp_pose(robot.tcp_pose(q[:, -1]), task.grasp_poses, guidance.grasp.rotation_weight)
-        q = smoothstep_blend(q, reach_tcp_poses(robot, q[:, -1], target, config.snap_iterations) - q[:, -1])
-    if config.approach_waypoints and isinstance(task, GraspTask):
+    if isinstance(task, GraspTask):
+        if config.snap_iterations:
+            target = nearest_grasp_pose(robot.tcp_pose(q[:, -1]), task.grasp_poses, guidance.grasp.rotation_weight)
+            q = smoothstep_blend(q, reach_tcp_poses(robot, q[:, -1], target, config.snap_iterations) - q[:, -1])
         q = approach_line(robot, q, config.approach_waypoints, config.approach_distance, config.approach_iterations)
     step_limits = robot.step_limits(q.dtype, q.device)
     if config.reparametrize:
