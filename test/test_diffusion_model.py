@@ -110,3 +110,25 @@ def test_config_validation_names_the_field():
         ModelConfig(sa_centers=((5000, 64), (96, 32)))
     with pytest.raises(ValueError, match="tasks"):
         DiffusionModelConfig(tasks=("fly",))
+
+
+def test_one_timestep_for_the_batch_caches_its_film_terms(model, batch):
+    """net(x, i) (sampling: FiLM terms cached per i) equals net(x, full(i)); a weight change in training clears the cache."""
+    for blk in model.net.blocks:  # FiLM starts at zero: give it weights so that the timestep matters
+        torch.nn.init.normal_(blk.film.weight, std=0.5)
+    model.eval()
+    scene = model.encode_scene(batch["points"][:1], batch["segments"][:1])
+    x = torch.randn(3, 16, 10)
+    with torch.no_grad():
+        for i in (7, 3, 7):
+            torch.testing.assert_close(model.net(x, i, scene), model.net(x, torch.full((3,), i), scene))
+        assert not torch.allclose(model.net(x, 3, scene), model.net(x, 7, scene))
+        before = model.net(x, 7, scene)
+    model.train()
+    assert not model.net._modulation_cache
+    torch.nn.init.normal_(model.net.blocks[0].film.weight, std=0.5)
+    model.eval()
+    with torch.no_grad():
+        after = model.net(x, 7, scene)
+        torch.testing.assert_close(after, model.net(x, torch.full((3,), 7), scene))
+    assert not torch.allclose(before, after)

@@ -1,6 +1,7 @@
 """The trajectory polish (planner/polish.py): step-limit re-parametrisation, the smoothstep blend, and
 the end-waypoint optimisation pulling a missed goal back within tolerance without moving q0."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -214,3 +215,44 @@ def test_placement_tilt_is_measured_penalised_and_refused():
         assert float(cost[0]) == pytest.approx(1.0 - np.cos(np.radians(tilt)), abs=1e-9)
         names = [v.constraint for v in _task_violations(err, task, ValidityConfig())]
         assert ("place_tilt" in names) == refused, names
+
+
+@pytest.mark.parametrize("kind", ["goal", "grasp", "place"])
+def test_end_objective_gradient_by_hand_matches_autograd(robot, kind):
+    """The end stage's chain rule by hand (FK, posed points, the SDF's gradient) gives the value and
+    gradient of the autograd objective, with the scene collision active, for every task type."""
+    from m2diffuser_ros.planner.polish import _end_objective, _end_objective_and_gradient
+    from m2diffuser_ros.scene.sdf import PatchedSDF
+    from m2diffuser_ros.tasks import GraspTask, PlaceTask, TargetBox
+
+    q0 = home_configuration(torch.float64)
+    tcp = robot.tcp_pose(q0).detach().numpy()
+    rng = np.random.default_rng(0)
+    plate = rng.uniform([-0.3, -0.3, -0.04], [0.3, 0.3, -0.03], (4000, 3)) + tcp[:3, 3]  # 3-4 cm below the TCP
+    sdf = SceneSDF.from_points(plate, box=(tcp[:3, 3] - 0.5, tcp[:3, 3] + 0.5))
+    patch = SceneSDF.from_points(plate[:2000], box=(tcp[:3, 3] - 0.2, tcp[:3, 3] + 0.2))
+    observation = SimpleNamespace(sdf=sdf, contact_field=lambda: PatchedSDF(sdf, patch))
+    goal = tcp.copy()
+    goal[:3, 3] += [0.05, -0.02, 0.03]
+    if kind == "goal":
+        task = GoalTask(goal)
+    elif kind == "grasp":
+        task = GraspTask("box", tcp[:3, 3] + rng.uniform(-0.02, 0.02, (50, 3)), goal[None])
+    else:
+        pts = rng.uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.1], (200, 3))
+        object_from_tcp = np.eye(4)
+        object_from_tcp[2, 3] = 0.05
+        box = TargetBox(goal[:3, 3] - [0, 0, 0.05], np.array([0.06, 0.06, 0.0]), 0.0)
+        task = PlaceTask("box", object_from_tcp, pts, np.array([0.06, 0.06, 0.1]), plate[:300], box)
+    guidance, config = GuidanceConfig(), PolishConfig()
+    gen = torch.Generator().manual_seed(1)
+    last = q0 + 0.05 * torch.randn(6, 10, generator=gen, dtype=torch.float64)
+    leaf = last.clone().requires_grad_(True)
+    reference = _end_objective(robot, guidance, config, leaf, observation, task)
+    reference.sum().backward()
+    value, gradient = _end_objective_and_gradient(robot, guidance, config, last, observation, task)
+    torch.testing.assert_close(value, reference.detach(), rtol=1e-9, atol=1e-9)
+    torch.testing.assert_close(gradient, leaf.grad, rtol=1e-7, atol=1e-7)
+    no_collision = GuidanceConfig(collision=replace(guidance.collision, weight=0.0))
+    colliding = reference.detach() > _end_objective(robot, no_collision, config, last, observation, task) + 1e-6
+    assert colliding.sum() >= 4, "the scene collision must act on most configurations"

@@ -8,6 +8,8 @@ cross-attention to the scene tokens, and a FiLM-modulated feed-forward; a linear
 The scene is encoded once (``encode_scene``) into a ``SceneEncoding`` that also caches every
 block's cross-attention keys and values; ``forward`` then runs for any number of trajectory
 candidates per scene: a batch of B = S × C trajectories, candidates of one scene contiguous.
+When sampling (eval mode, no autograd) with one timestep for the whole batch, every block's FiLM
+scales and shifts for that timestep are computed once and cached: they depend on t alone.
 """
 
 from __future__ import annotations
@@ -74,25 +76,35 @@ class Block(nn.Module):
         k, v = self.kv2(tokens).chunk(2, -1)
         return self._split(k), self._split(v)
 
-    def forward(self, x: torch.Tensor, temb: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    def modulation(self, temb: torch.Tensor) -> torch.Tensor:
+        """FiLM terms of the two modulated norms, temb (B, time_dim) -> (B, 1, 4d): [1 + s1, b1, 1 + s3, b3]."""
+        s1, b1, s3, b3 = self.film(temb).unsqueeze(1).chunk(4, -1)
+        return torch.cat([1 + s1, b1, 1 + s3, b3], -1)
+
+    def forward(self, x: torch.Tensor, modulation: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        """x (B, H, d), modulation (B | 1, 1, 4d) from ``modulation``, kv: the scene's keys and values."""
         B, H, d = x.shape
         p = self.dropout if self.training else 0.0
-        s1, b1, s3, b3 = self.film(temb).unsqueeze(1).chunk(4, -1)
-        h = self.norm1(x) * (1 + s1) + b1
+        s1, b1, s3, b3 = modulation.chunk(4, -1)
+        h = torch.addcmul(b1, self.norm1(x), s1)
         q, k, v = (self._split(z) for z in self.qkv(h).chunk(3, -1))
-        x = x + self.out1(self._merge(F.scaled_dot_product_attention(q, k, v, dropout_p=p)))
+        if p == 0.0:  # the explicit softmax: 1.5x faster than the fused CPU kernel at 50 waypoints
+            att = torch.softmax(q @ (k.transpose(-1, -2) * k.shape[-1] ** -0.5), -1) @ v
+        else:
+            att = F.scaled_dot_product_attention(q, k, v, dropout_p=p)
+        x = x + self.out1(self._merge(att))
         # cross-attention: the C candidates of a scene share its keys/values, so fold them into the query length
         k2, v2 = kv
         S = k2.shape[0]
         q2 = self._split(self.q2(self.norm2(x)).reshape(S, (B // S) * H, d))
         att = self._merge(F.scaled_dot_product_attention(q2, k2, v2, dropout_p=p)).reshape(B, H, d)
         x = x + self.out2(att)
-        h = self.norm3(x) * (1 + s3) + b3
-        return x + self.ff(h)
+        return x + self.ff(torch.addcmul(b3, self.norm3(x), s3))
 
 
 class EpsilonNetwork(nn.Module):
-    """ε_θ: normalised τ_t (B, H, 10), timestep indices t (B,), a SceneEncoding of S scenes (B = S × C) -> ε̂ (B, H, 10)."""
+    """ε_θ: normalised τ_t (B, H, 10), timestep indices t (B,) or one int, a SceneEncoding of S scenes (B = S × C)
+    -> ε̂ (B, H, 10)."""
 
     def __init__(self, config: ModelConfig | None = None):
         super().__init__()
@@ -105,6 +117,34 @@ class EpsilonNetwork(nn.Module):
         self.blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.num_layers))
         self.norm_out = nn.LayerNorm(d)
         self.head = nn.Linear(d, cfg.dof)
+        self._modulation_cache: dict[tuple, list[torch.Tensor]] = {}
+
+    def train(self, mode: bool = True):
+        self._modulation_cache.clear()  # weights may change
+        return super().train(mode)
+
+    def _load_from_state_dict(self, *args, **kwargs):
+        self._modulation_cache.clear()
+        return super()._load_from_state_dict(*args, **kwargs)
+
+    def modulations(self, t: torch.Tensor | int, batch: int, like: torch.Tensor) -> list[torch.Tensor]:
+        """Per block FiLM terms (B | 1, 1, 4d) of timestep indices t (B,), or of one index for the whole
+        batch — cached per index when sampling (eval mode, no autograd)."""
+        if isinstance(t, int):
+            key = (t, like.dtype, str(like.device))
+            cached = self._modulation_cache.get(key)
+            if cached is not None:
+                return cached
+            t = torch.full((1,), t, dtype=torch.long, device=like.device)
+            out = self._modulations(t)
+            if not self.training and not torch.is_grad_enabled():
+                self._modulation_cache[key] = out
+            return out
+        return self._modulations(t.expand(batch))
+
+    def _modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
+        temb = self.time_mlp(sinusoidal_embedding(t, self.config.d_model))
+        return [blk.modulation(temb) for blk in self.blocks]
 
     def encode_scene(self, points: torch.Tensor, segments: torch.Tensor,
                      grouping: dict[str, torch.Tensor] | None = None) -> SceneEncoding:
@@ -112,16 +152,15 @@ class EpsilonNetwork(nn.Module):
         tokens, centers = self.scene_encoder(points, segments, grouping)
         return SceneEncoding(tokens, centers, [blk.scene_kv(tokens) for blk in self.blocks])
 
-    def forward(self, x_t: torch.Tensor, t: torch.Tensor, scene: SceneEncoding) -> torch.Tensor:
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor | int, scene: SceneEncoding) -> torch.Tensor:
         cfg = self.config
         if x_t.ndim != 3 or x_t.shape[1:] != (cfg.horizon, cfg.dof):
             raise ValueError(f"x_t must be (B, {cfg.horizon}, {cfg.dof}), got {tuple(x_t.shape)}")
         if x_t.shape[0] % scene.num_scenes:
             raise ValueError(f"batch {x_t.shape[0]} is not a multiple of the {scene.num_scenes} encoded scenes")
-        temb = self.time_mlp(sinusoidal_embedding(t.expand(x_t.shape[0]), cfg.d_model))
         x = self.traj_in(x_t) + self.waypoint_emb
-        for blk, kv in zip(self.blocks, scene.kv):
-            x = blk(x, temb, kv)
+        for blk, modulation, kv in zip(self.blocks, self.modulations(t, x_t.shape[0], x), scene.kv):
+            x = blk(x, modulation, kv)
         return self.head(self.norm_out(x))
 
 

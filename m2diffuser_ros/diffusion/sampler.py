@@ -93,8 +93,7 @@ def sample(model: DiffusionModel, scene: SceneEncoding, q0: torch.Tensor, num_sa
     steps = list(range(sched.num_steps - 1, -1, -1)) + [0] * refine_steps
     for n, i in enumerate(steps):
         with torch.no_grad():
-            t = torch.full((S * C,), i, dtype=torch.long, device=ref.device)
-            eps = model.net(x, t, scene)
+            eps = model.net(x, i, scene)  # one timestep for the batch: its FiLM terms are cached
             x0_hat = sched.predict_x0(x, i, eps)
             if clip:
                 x0_hat = x0_hat.clamp(-1.0, 1.0)

@@ -30,11 +30,14 @@ class TrajectoryKinematics:
 
     @classmethod
     def compute(cls, robot: RobotModel, q: torch.Tensor, surface_points: int, step_index: int | None = None,
-                poses: torch.Tensor | None = None) -> TrajectoryKinematics:
-        """poses: the frame poses (B, H, F, 4, 4) of q when they are already known (not recomputed)."""
+                poses: torch.Tensor | None = None, final_tcp: torch.Tensor | None = None) -> TrajectoryKinematics:
+        """poses: the frame poses (B, H, F, 4, 4) of q when they are already known (not recomputed);
+        final_tcp: the same for the TCP poses (B, 4, 4) of the last waypoint."""
         kin = cls(q=q, robot=robot, surface_points=surface_points, step_index=step_index)
         if poses is not None:
             kin._cache["poses"] = poses
+        if final_tcp is not None:
+            kin._cache["final_tcp"] = final_tcp
         return kin
 
     def cached(self, key: str, fn):

@@ -46,15 +46,37 @@ def chomp_hinge(distance: torch.Tensor, margin: float | torch.Tensor) -> torch.T
     return torch.where(distance < 0, inside, torch.where(distance <= margin, near, torch.zeros_like(distance)))
 
 
+def chomp_hinge_derivative(distance: torch.Tensor, margin: float) -> torch.Tensor:
+    """dΦ/dd of ``chomp_hinge``: -1 inside, (d - ε) / ε within the margin, 0 beyond it."""
+    near = (distance - margin) / margin
+    return torch.where(distance < 0, torch.full_like(distance, -1.0), torch.where(distance <= margin, near, torch.zeros_like(distance)))
+
+
+def _floor_distance(points: torch.Tensor, robot, floor_height: float) -> torch.Tensor:
+    """(..., N) height of robot surface points (..., N, 3) above the floor; +inf for the base body's points."""
+    on_base = torch.as_tensor(robot.surface_points_on_base(points.shape[-2]), device=points.device)
+    return torch.where(on_base, torch.full_like(points[..., 2], float("inf")), points[..., 2] - floor_height)
+
+
 def scene_distance(sdf, points: torch.Tensor, robot, floor_height: float | None) -> torch.Tensor:
     """Signed distance (..., N) of robot surface points (..., N, 3) to the scene SDF and, for points
     off the base body, to the floor plane z = floor_height (the crop removes the floor from scans)."""
     d = sdf.query(points)
     if floor_height is None:
         return d
-    on_base = torch.as_tensor(robot.surface_points_on_base(points.shape[-2]), device=points.device)
-    floor = torch.where(on_base, torch.full_like(d, float("inf")), points[..., 2] - floor_height)
-    return torch.minimum(d, floor)
+    return torch.minimum(d, _floor_distance(points, robot, floor_height))
+
+
+def scene_distance_with_gradient(sdf, points: torch.Tensor, robot, floor_height: float | None
+                                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``scene_distance`` (..., N) and its gradient (..., N, 3) in the points, without autograd."""
+    d, gradient = sdf.query_with_gradient(points)
+    if floor_height is None:
+        return d, gradient
+    floor = _floor_distance(points, robot, floor_height)
+    below = floor < d
+    up = gradient.new_tensor([0.0, 0.0, 1.0])
+    return torch.where(below, floor, d), torch.where(below[..., None], up, gradient)
 
 
 def gripper_box_distance(robot, tcp: torch.Tensor, points) -> torch.Tensor:
@@ -124,7 +146,7 @@ class CollisionCost(WeightedTerm):
         pts = kin.surface
         contact = None
         if int(task.type) in self.skip_last_for:
-            contact = getattr(observation, "contact_field", lambda: None)()
+            contact, margin = self.last_waypoint_field(observation, task)
             pts, last = pts[:, :-1], pts[:, -1:]
         if pts.shape[1] == 0 and contact is None:  # a single waypoint that is allowed contact
             zero = kin.q.new_zeros(kin.q.shape[0])
@@ -132,11 +154,10 @@ class CollisionCost(WeightedTerm):
         d = scene_distance(observation.sdf, pts, kin.robot, self.floor_height)  # (B, H', N)
         if contact is not None:
             d_last = scene_distance(contact, last, kin.robot, self.floor_height)  # (B, 1, N)
-            margin = self.margin if self.contact_margin is None else self.contact_margin
             cost = chomp_hinge(d, self.margin).sum((-1, -2)) + chomp_hinge(d_last, margin).sum((-1, -2))
-            if isinstance(task, GraspTask) and self.target_margin is not None:
-                inside = gripper_box_distance(kin.robot, kin.final_tcp, task.object_points)  # (B, K, N)
-                cost = cost + chomp_hinge(inside, self.target_margin).sum((-1, -2))
+            target = self.target_cost(kin.robot, kin.final_tcp, task)
+            if target is not None:
+                cost = cost + target
             d = torch.cat([d, d_last], 1)
             return TermValue(cost, {"min_distance_m": d.detach().flatten(1).min(-1).values})
         cost = chomp_hinge(d, self.margin).sum((-1, -2))
@@ -146,6 +167,24 @@ class CollisionCost(WeightedTerm):
             cost = cost + chomp_hinge(d_held, self.held_margin).sum((-1, -2))
             diagnostics["held_min_distance_m"] = d_held.detach().flatten(1).min(-1).values
         return TermValue(cost, diagnostics)
+
+
+    def last_waypoint_field(self, observation, task) -> tuple[object | None, float]:
+        """(field, margin) checking the last waypoint: for ``skip_last_for`` task types the contact field
+        (None when the observation has none: that waypoint is not checked) and contact_margin, else the
+        scene SDF and margin."""
+        if int(task.type) not in self.skip_last_for:
+            return observation.sdf, self.margin
+        contact = getattr(observation, "contact_field", lambda: None)()
+        return contact, self.margin if self.contact_margin is None else self.contact_margin
+
+    def target_cost(self, robot, tcp: torch.Tensor, task) -> torch.Tensor | None:
+        """(B,) hinge of the target's points inside the open gripper's boxes at the last waypoint's TCP
+        poses (B, 4, 4), for a grasp checked against the contact field; None when it does not apply."""
+        if not isinstance(task, GraspTask) or self.target_margin is None:
+            return None
+        inside = gripper_box_distance(robot, tcp, task.object_points)  # (B, K, N)
+        return chomp_hinge(inside, self.target_margin).sum((-1, -2))
 
 
 def held_object_distance(sdf, tcp: torch.Tensor, task: PlaceTask, count: int, floor_height: float | None) -> torch.Tensor:

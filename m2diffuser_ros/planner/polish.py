@@ -35,8 +35,15 @@ from pytorch_kinematics.transforms import matrix_to_axis_angle
 from ..guidance.config import GuidanceConfig
 from ..guidance.objective import weighted_total
 from ..guidance.state import TrajectoryKinematics
-from ..guidance.terms import pose_distance_sq, with_finger_swaps
+from ..guidance.terms import (
+    chomp_hinge,
+    chomp_hinge_derivative,
+    pose_distance_sq,
+    scene_distance_with_gradient,
+    with_finger_swaps,
+)
 from ..robot import RobotModel
+from ..robot.model import TCP_FRAME
 from ..tasks import GoalTask, GraspTask, PlaceTask
 
 
@@ -174,21 +181,68 @@ def _end_schedule(config: PolishConfig, i: int) -> float:
     return decay ** ((i - start) / max(1, config.end_iterations - 1 - start))
 
 
+def _end_terms(guidance: GuidanceConfig, task, with_collision: bool = True) -> tuple:
+    """The guidance terms of the end objective: joint limits, the scene collision, and the task energy
+    (goal reaching uses the exact pose error of ``_end_pose_terms`` instead)."""
+    energy = () if isinstance(task, GoalTask) else (guidance.energies()[int(task.type)],)
+    return (guidance.joint_limits,) + ((guidance.collision,) if with_collision else ()) + energy
+
+
+def _end_pose_terms(guidance: GuidanceConfig, config: PolishConfig, tcp: torch.Tensor, task) -> torch.Tensor:
+    """(B,) the end objective's terms of the TCP poses (B, 4, 4) beyond the guidance terms: the goal pose
+    error, or the held object's tilt for placement."""
+    energy = guidance.energies()[int(task.type)]
+    if isinstance(task, GoalTask):
+        return energy.weight * goal_pose_error(tcp, task.goal_pose, config.rotation_weight)
+    if isinstance(task, PlaceTask) and config.upright_weight > 0:
+        return energy.weight * config.upright_weight * placement_tilt_cost(tcp, task)
+    return tcp.new_zeros(tcp.shape[0])
+
+
 def _end_objective(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, last: torch.Tensor,
                    observation, task, poses: torch.Tensor | None = None) -> torch.Tensor:
-    """Weighted task error + joint-limit + collision cost (B,) of last waypoints (B, D); poses: their
-    frame poses (B, F, 4, 4) when already computed."""
-    energy = guidance.energies()[int(task.type)]
-    pose_target = isinstance(task, GoalTask)
-    terms = (guidance.joint_limits, guidance.collision) + (() if pose_target else (energy,))
+    """Weighted task error + joint-limit + collision cost (B,) of last waypoints (B, D), differentiable
+    with autograd; poses: their frame poses (B, F, 4, 4) when already computed."""
     kin = TrajectoryKinematics.compute(robot, last[:, None], config.end_surface_points,
                                        poses=None if poses is None else poses[:, None])
-    total, _ = weighted_total(terms, kin, observation, task)
-    if pose_target:
-        total = total + energy.weight * goal_pose_error(kin.final_tcp, task.goal_pose, config.rotation_weight)
-    elif isinstance(task, PlaceTask) and config.upright_weight > 0:
-        total = total + energy.weight * config.upright_weight * placement_tilt_cost(kin.final_tcp, task)
-    return total
+    total, _ = weighted_total(_end_terms(guidance, task), kin, observation, task)
+    return total + _end_pose_terms(guidance, config, kin.final_tcp, task)
+
+
+def _end_objective_and_gradient(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig,
+                                last: torch.Tensor, observation, task) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_end_objective`` (B,) of last waypoints (B, D) and its gradient (B, D), the chain rule through
+    the kinematics by hand: FK, the posed surface points and the scene SDF's gradient without autograd
+    (the collision term is most of the work), autograd only for the terms of q and of the TCP pose.
+    About half the time of ``_end_objective``'s forward and backward."""
+    collision = guidance.collision
+    poses, pullback = robot.link_poses_with_pullback(last)  # (B, F, 4, 4)
+    pose_grad = torch.zeros_like(poses)
+    value = last.new_zeros(last.shape[0])
+    field, margin = collision.last_waypoint_field(observation, task)
+    checked = collision.weight != 0 and field is not None
+    if checked:
+        points = robot.surface_points(last, config.end_surface_points, poses=poses)  # (B, N, 3), no graph
+        d, d_grad = scene_distance_with_gradient(field, points, robot, collision.floor_height)
+        value = collision.weight * chomp_hinge(d, margin).sum(-1)
+        point_grad = (collision.weight * chomp_hinge_derivative(d, margin))[..., None] * d_grad
+        pose_grad = robot.surface_points_pullback(point_grad, poses.shape[-3])
+    q = last.detach()[:, None].requires_grad_(True)
+    tcp = robot.tcp_pose(last, poses=poses).detach().requires_grad_(True)
+    with torch.enable_grad():
+        kin = TrajectoryKinematics.compute(robot, q, config.end_surface_points, final_tcp=tcp)
+        rest, _ = weighted_total(_end_terms(guidance, task, with_collision=False), kin, observation, task)
+        rest = rest + _end_pose_terms(guidance, config, tcp, task)
+        target = collision.target_cost(robot, tcp, task) if checked and int(task.type) in collision.skip_last_for else None
+        if target is not None:
+            rest = rest + collision.weight * target
+        q_grad, tcp_grad = torch.autograd.grad(rest.sum(), [q, tcp], allow_unused=True)
+    if tcp_grad is not None:
+        pose_grad[:, robot.frame_index(TCP_FRAME)] += tcp_grad
+    gradient = pullback(pose_grad)
+    if q_grad is not None:
+        gradient = gradient + q_grad[:, 0]
+    return value + rest.detach(), gradient
 
 
 def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q: torch.Tensor, observation,
@@ -203,8 +257,7 @@ def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q:
         optimizer = torch.optim.Adam([last], lr=config.end_learning_rate)
         schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda i: _end_schedule(config, i))
         for _ in range(config.end_iterations):
-            optimizer.zero_grad()
-            _end_objective(robot, guidance, config, last, observation, task).sum().backward()
+            last.grad = _end_objective_and_gradient(robot, guidance, config, last.detach(), observation, task)[1]
             optimizer.step()
             schedule.step()
         q = smoothstep_blend(q, last.detach() - q[:, -1])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from importlib import resources
@@ -182,6 +183,15 @@ class RobotModel:
         T = self._serial_fk(q.dtype, q.device)(q.reshape(-1, DOF))  # (B, F, 4, 4)
         return T.reshape(*lead, len(self.frame_names), 4, 4)
 
+    def link_poses_with_pullback(self, q: torch.Tensor) -> tuple[torch.Tensor, Callable[[torch.Tensor], torch.Tensor]]:
+        """``link_poses`` of q (B, 10) without autograd, and the chain rule by hand: a function taking
+        ∂L/∂poses (B, F, 4, 4) to ∂L/∂q (B, 10) (the analytic backward of ``SerialChainFK``)."""
+        check_configuration(q)
+        fk = self._serial_fk(q.dtype, q.device)
+        with torch.no_grad():
+            poses, moved = fk._forward(q.detach())
+        return poses, lambda grad: fk.joint_gradient(poses, moved, grad)
+
     def frame_pose(self, q: torch.Tensor, frame: str, poses: torch.Tensor | None = None) -> torch.Tensor:
         """World pose (..., 4, 4) of one frame; pass ``poses`` from link_poses to reuse them."""
         poses = self.link_poses(q) if poses is None else poses
@@ -223,6 +233,13 @@ class RobotModel:
         local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], poses)
         frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], poses.new_zeros(0, dtype=torch.long))
         return transform_points_per_frame(poses, local, frames, self._frame_runs(f"surf_{count}", lambda: self.local_surface_points(count)[1]))
+
+    def surface_points_pullback(self, grad: torch.Tensor, num_frames: int) -> torch.Tensor:
+        """∂L/∂poses (..., F, 4, 4) from ∂L/∂points grad (..., count, 3) of ``surface_points`` (count points)."""
+        count = grad.shape[-2]
+        local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], grad)
+        frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], grad.new_zeros(0, dtype=torch.long))
+        return points_pullback(grad, local, frames, num_frames)
 
     def _frame_runs(self, name: str, frames_fn) -> tuple[tuple[int, int, int], ...]:
         """Cached contiguous (frame, start, end) runs of a fixed frame-index array (see transform_points_per_frame)."""
@@ -496,10 +513,23 @@ def _pose_points(poses, local, frames, runs):
                       for f, s, e in runs], -2)
 
 
+def points_pullback(grad: torch.Tensor, local: torch.Tensor, frames: torch.Tensor, num_frames: int) -> torch.Tensor:
+    """∂L/∂poses (..., F, 4, 4) from ∂L/∂points grad (..., N, 3) of ``transform_points_per_frame``:
+    ∂L/∂T_f[:3, :] = Σ over f's points of g_p [l_p, 1]ᵀ, one matmul of the gradients (..., 3, N) by the
+    homogeneous points spread into their frames' columns (N, F·4)."""
+    count = local.shape[0]
+    spread = grad.new_zeros(count, num_frames, 4)  # row p: [l_p, 1] in the columns of p's frame
+    spread[torch.arange(count, device=grad.device), frames, :3] = local.to(grad.dtype)
+    spread[torch.arange(count, device=grad.device), frames, 3] = 1.0
+    rows = (grad.transpose(-1, -2) @ spread.view(count, num_frames * 4)).unflatten(-1, (num_frames, 4))
+    out = grad.new_zeros(*grad.shape[:-2], num_frames, 4, 4)
+    out[..., :3, :] = rows.transpose(-2, -3)  # (..., 3, F, 4) -> (..., F, 3, 4)
+    return out
+
+
 class _PosedPoints(torch.autograd.Function):
-    """Points posed by their frames; ∂L/∂T_f[:3, :] = Σ over f's points of g_p [l_p, 1]ᵀ: one matmul of the
-    gradients (..., 3, N) by the homogeneous points spread into their frames' columns (N, F·4)
-    (autograd's index_select backward scatters a 4x4 gradient per point instead)."""
+    """Points posed by their frames, with the one-matmul backward of ``points_pullback`` (autograd's
+    index_select backward scatters a 4x4 gradient per point instead)."""
 
     @staticmethod
     def forward(ctx, poses, local, frames, runs):
@@ -510,14 +540,7 @@ class _PosedPoints(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad):
         local, frames = ctx.saved_tensors
-        count, num_frames = local.shape[0], ctx.num_frames
-        spread = grad.new_zeros(count, num_frames, 4)  # row p: [l_p, 1] in the columns of p's frame
-        spread[torch.arange(count, device=grad.device), frames, :3] = local.to(grad.dtype)
-        spread[torch.arange(count, device=grad.device), frames, 3] = 1.0
-        rows = (grad.transpose(-1, -2) @ spread.view(count, num_frames * 4)).unflatten(-1, (num_frames, 4))
-        out = grad.new_zeros(*grad.shape[:-2], num_frames, 4, 4)
-        out[..., :3, :] = rows.transpose(-2, -3)  # (..., 3, F, 4) -> (..., F, 3, 4)
-        return out, None, None, None
+        return points_pullback(grad, local, frames, ctx.num_frames), None, None, None
 
 
 # Kinova Gen3 "Home" (0, 15, 180, 230, 0, 55, 90)° puts joint_3 at ±π, the edge of our planning

@@ -444,6 +444,20 @@ class SceneSDF:
 
         Runs on the points' device and dtype (a copy of the grid is made there once and kept).
         """
+        differentiable = torch.is_grad_enabled() and isinstance(points, torch.Tensor) and points.requires_grad
+        value, gradient = self._distance(points, differentiable)
+        if differentiable and value.numel():
+            value = _KnownGradient.apply(points.reshape(-1, 3), value.reshape(-1), gradient.reshape(-1, 3))
+        return value.view(points.shape[:-1])
+
+    def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(distance (...), gradient (..., 3)) at points (..., 3), detached from any outer graph: the
+        interpolant's analytic gradient, without autograd."""
+        value, gradient = self._distance(points, True)
+        return value.view(points.shape[:-1]), gradient.view(points.shape)
+
+    def _distance(self, points: torch.Tensor, with_gradient: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Checked points (..., 3) -> detached distances (N,) and, if asked, their gradients (N, 3)."""
         if not isinstance(points, torch.Tensor):
             raise ValueError(f"points must be a torch.Tensor shaped (..., 3), got {type(points).__name__}")
         if points.ndim == 0 or points.shape[-1] != 3:
@@ -453,19 +467,14 @@ class SceneSDF:
         sdf = self._on(points.device, points.dtype)
         flat = points.reshape(-1, 3)
         if flat.shape[0] == 0:
-            return points.new_zeros(points.shape[:-1])
-        differentiable = torch.is_grad_enabled() and flat.requires_grad
+            return points.new_zeros(0), points.new_zeros(0, 3)
         table = sdf._coefficient_table()
         with torch.no_grad():
             if table is not None:
-                value, gradient = table_query(flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last,
-                                              sdf._strides, sdf.voxel_size, differentiable)
-            else:
-                value, gradient = corner_query(flat, sdf._grid.view(-1), sdf._table_offset, 1.0 / sdf.voxel_size,
-                                               sdf._last, *sdf._corner_layout(), sdf.voxel_size, differentiable)
-        if differentiable:
-            value = _KnownGradient.apply(flat, value, gradient)
-        return value.view(points.shape[:-1])
+                return table_query(flat, table, sdf._table_offset, 1.0 / sdf.voxel_size, sdf._last,
+                                   sdf._strides, sdf.voxel_size, with_gradient)
+            return corner_query(flat, sdf._grid.view(-1), sdf._table_offset, 1.0 / sdf.voxel_size,
+                                sdf._last, *sdf._corner_layout(), sdf.voxel_size, with_gradient)
 
     def _coefficient_table(self) -> torch.Tensor | None:
         """The (cells, 8) table, built once; None when it would pass TABLE_MAX_BYTES."""
@@ -491,14 +500,6 @@ class SceneSDF:
                                   dtype=torch.int64, device=self.device)
             self._corners = ((corner * strides).sum(-1), strides)
         return self._corners
-
-    def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(distance (...), gradient (..., 3)) at points (..., 3), detached from any outer graph."""
-        p = points.detach().requires_grad_(True)
-        with torch.enable_grad():
-            d = self.query(p)
-            (grad,) = torch.autograd.grad(d.sum(), p)
-        return d.detach(), grad
 
     def __repr__(self) -> str:
         lo, hi = self.origin.tolist(), self._upper.tolist()
@@ -567,6 +568,14 @@ class PatchedSDF:
         self.base, self.patch = base, patch
 
     def query(self, points: torch.Tensor) -> torch.Tensor:
+        return torch.where(self._in_patch(points), self.patch.query(points), self.base.query(points))
+
+    def query_with_gradient(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(distance (...), gradient (..., 3)) at points (..., 3), without autograd (SceneSDF.query_with_gradient)."""
+        inside = self._in_patch(points)
+        (d_patch, g_patch), (d_base, g_base) = self.patch.query_with_gradient(points), self.base.query_with_gradient(points)
+        return torch.where(inside, d_patch, d_base), torch.where(inside[..., None], g_patch, g_base)
+
+    def _in_patch(self, points: torch.Tensor) -> torch.Tensor:
         patch = self.patch._on(points.device, points.dtype)
-        inside = ((points >= patch.lower) & (points <= patch.upper)).all(-1)
-        return torch.where(inside, patch.query(points), self.base.query(points))
+        return ((points >= patch.lower) & (points <= patch.upper)).all(-1)
