@@ -9,7 +9,7 @@ threads: 2             # torch threads: both cores of the 2-core CPU (the networ
 guidance:
   enabled: true
   inner_steps: 1        # guided updates per denoising step (the paper's code: 2; 1 with twice the step is as good with the polish, 2.5x faster)
-  refine_steps: 10      # extra iterations at t = 0 (the paper's code: 20)
+  refine_steps: 5       # extra iterations at t = 0 (the paper's code: 20; 10 until session 14: the same success on the full sets, 0.1 s faster)
   grad_clip: 1.0        # elementwise, normalised units (the paper's code: 0.1 with a larger step; see docs/notes/issue-6.md)
   scale: 0.02           # step = scale * clip(grad): small steps beat large sign-like ones (tuned on test set one)
   scale_type: constant  # constant | variance (Eq. 9: mu + Sigma g)

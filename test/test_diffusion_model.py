@@ -113,7 +113,7 @@ def test_config_validation_names_the_field():
 
 
 def test_one_timestep_for_the_batch_caches_its_film_terms(model, batch):
-    """net(x, i) (sampling: FiLM terms cached per i) equals net(x, full(i)); a weight change in training clears the cache."""
+    """net(x, i) (sampling: FiLM terms cached per i) equals net(x, full(i)); a weight change invalidates the cache."""
     for blk in model.net.blocks:  # FiLM starts at zero: give it weights so that the timestep matters
         torch.nn.init.normal_(blk.film.weight, std=0.5)
     model.eval()
@@ -124,11 +124,8 @@ def test_one_timestep_for_the_batch_caches_its_film_terms(model, batch):
             torch.testing.assert_close(model.net(x, i, scene), model.net(x, torch.full((3,), i), scene))
         assert not torch.allclose(model.net(x, 3, scene), model.net(x, 7, scene))
         before = model.net(x, 7, scene)
-    model.train()
-    assert not model.net._modulation_cache
-    torch.nn.init.normal_(model.net.blocks[0].film.weight, std=0.5)
-    model.eval()
     with torch.no_grad():
+        torch.nn.init.normal_(model.net.blocks[0].film.weight, std=0.5)  # in place, in eval mode
         after = model.net(x, 7, scene)
         torch.testing.assert_close(after, model.net(x, torch.full((3,), 7), scene))
     assert not torch.allclose(before, after)

@@ -119,28 +119,23 @@ class EpsilonNetwork(nn.Module):
         self.head = nn.Linear(d, cfg.dof)
         self._modulation_cache: dict[tuple, list[torch.Tensor]] = {}
 
-    def train(self, mode: bool = True):
-        self._modulation_cache.clear()  # weights may change
-        return super().train(mode)
-
-    def _load_from_state_dict(self, *args, **kwargs):
-        self._modulation_cache.clear()
-        return super()._load_from_state_dict(*args, **kwargs)
-
     def modulations(self, t: torch.Tensor | int, batch: int, like: torch.Tensor) -> list[torch.Tensor]:
         """Per block FiLM terms (B | 1, 1, 4d) of timestep indices t (B,), or of one index for the whole
-        batch — cached per index when sampling (eval mode, no autograd)."""
-        if isinstance(t, int):
-            key = (t, like.dtype, str(like.device))
-            cached = self._modulation_cache.get(key)
-            if cached is not None:
-                return cached
-            t = torch.full((1,), t, dtype=torch.long, device=like.device)
-            out = self._modulations(t)
-            if not self.training and not torch.is_grad_enabled():
-                self._modulation_cache[key] = out
-            return out
-        return self._modulations(t.expand(batch))
+        batch — cached per index when sampling (eval mode, no autograd). The cache key holds the version
+        counters of the weights involved, so an optimizer step or load_state_dict invalidates it."""
+        if not isinstance(t, int):
+            return self._modulations(t.expand(batch))
+        weights = (*self.time_mlp.parameters(), *(p for blk in self.blocks for p in blk.film.parameters()))
+        key = (t, like.dtype, str(like.device), tuple(w._version for w in weights), tuple(w.data_ptr() for w in weights))
+        cached = self._modulation_cache.get(key)
+        if cached is not None:
+            return cached
+        out = self._modulations(torch.full((1,), t, dtype=torch.long, device=like.device))
+        if not self.training and not torch.is_grad_enabled():
+            if len(self._modulation_cache) > 4 * self.config.horizon:  # stale keys of older weights
+                self._modulation_cache.clear()
+            self._modulation_cache[key] = out
+        return out
 
     def _modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
         temb = self.time_mlp(sinusoidal_embedding(t, self.config.d_model))

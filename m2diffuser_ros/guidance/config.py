@@ -32,7 +32,7 @@ class GuidanceConfig:
 
     enabled: bool = True
     inner_steps: int = 1
-    refine_steps: int = 10
+    refine_steps: int = 5
     grad_clip: float = 1.0
     scale: float = 0.02
     scale_type: str = "constant"

@@ -214,7 +214,7 @@ def _end_objective_and_gradient(robot: RobotModel, guidance: GuidanceConfig, con
     """``_end_objective`` (B,) of last waypoints (B, D) and its gradient (B, D), the chain rule through
     the kinematics by hand: FK, the posed surface points and the scene SDF's gradient without autograd
     (the collision term is most of the work), autograd only for the terms of q and of the TCP pose.
-    About half the time of ``_end_objective``'s forward and backward."""
+    About 15 % less time than ``_end_objective``'s forward and backward (2.7 vs 3.1 ms at 8 x 512 points)."""
     collision = guidance.collision
     poses, pullback = robot.link_poses_with_pullback(last)  # (B, F, 4, 4)
     pose_grad = torch.zeros_like(poses)
