@@ -226,7 +226,7 @@ def _end_objective_and_gradient(robot: RobotModel, guidance: GuidanceConfig, con
         d, d_grad = scene_distance_with_gradient(field, points, robot, collision.floor_height)
         value = collision.weight * chomp_hinge(d, margin).sum(-1)
         point_grad = (collision.weight * chomp_hinge_derivative(d, margin))[..., None] * d_grad
-        pose_grad = robot.surface_points_pullback(point_grad, poses.shape[-3])
+        pose_grad = robot.surface_points_pullback(point_grad)
     q = last.detach()[:, None].requires_grad_(True)
     tcp = robot.tcp_pose(last, poses=poses).detach().requires_grad_(True)
     with torch.enable_grad():

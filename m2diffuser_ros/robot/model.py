@@ -230,16 +230,19 @@ class RobotModel:
         """World-frame robot surface points: q (..., 10) -> (..., count, 3)."""
         count = count or self.config.surface_points
         poses = self.link_poses(q) if poses is None else poses
-        local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], poses)
-        frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], poses.new_zeros(0, dtype=torch.long))
+        local, frames = self._surface_tensors(count, poses)
         return transform_points_per_frame(poses, local, frames, self._frame_runs(f"surf_{count}", lambda: self.local_surface_points(count)[1]))
 
-    def surface_points_pullback(self, grad: torch.Tensor, num_frames: int) -> torch.Tensor:
+    def surface_points_pullback(self, grad: torch.Tensor) -> torch.Tensor:
         """∂L/∂poses (..., F, 4, 4) from ∂L/∂points grad (..., count, 3) of ``surface_points`` (count points)."""
-        count = grad.shape[-2]
-        local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], grad)
-        frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], grad.new_zeros(0, dtype=torch.long))
-        return points_pullback(grad, local, frames, num_frames)
+        local, frames = self._surface_tensors(grad.shape[-2], grad)
+        return points_pullback(grad, local, frames, len(self.frame_names))
+
+    def _surface_tensors(self, count: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The fixed surface sample as tensors: local points (count, 3) in like's dtype, frame indices (count,)."""
+        local = self._const(f"surf_pts_{count}", lambda: self.local_surface_points(count)[0], like)
+        frames = self._const(f"surf_idx_{count}", lambda: self.local_surface_points(count)[1], like.new_zeros(0, dtype=torch.long))
+        return local, frames
 
     def _frame_runs(self, name: str, frames_fn) -> tuple[tuple[int, int, int], ...]:
         """Cached contiguous (frame, start, end) runs of a fixed frame-index array (see transform_points_per_frame)."""
