@@ -32,7 +32,9 @@ class EvalCase:
     observation: the SceneObservation the planners get; q0 (10,); collision: the ground truth
     the metrics use; expert: (H, 10) expert trajectory or None; category: object category (the
     grasp target / held object); object_points: dense base-frame points of the grasp target for
-    the grasp check (None: the task's own points); meta: ids that regenerate the case.
+    the grasp check (None: the task's own points); support: the kind of furniture the target
+    rests on or the object goes onto ("table", "shelf", "counter", ...; "" when unknown); meta: ids
+    that regenerate the case.
     """
 
     case_id: str
@@ -46,6 +48,7 @@ class EvalCase:
     expert: np.ndarray | None = None
     category: str = ""
     object_points: np.ndarray | None = None
+    support: str = ""
     meta: dict = field(default_factory=dict)
 
     @property
@@ -87,6 +90,30 @@ def ground_truth(rec: dict, task_name: str, data_config) -> CollisionModel:
     osdf = object_sdf(obj.spec.category, obj.spec.seed)
     return CollisionModel(WorldQuery(geo.without_object(object_id).query, world_from_base),
                           WorldQuery(lambda p: osdf.query_world(p, obj.pose), world_from_base), 0.0, "ground_truth")
+
+
+def furniture_kind(owner: str) -> str:
+    """The kind of a furniture id of data/layouts.py ("table_3" -> "table")."""
+    return owner.rsplit("_", 1)[0] if "_" in owner else owner
+
+
+def record_support(rec: dict, layout) -> tuple[str, str]:
+    """(kind, support name) of the furniture a record's task is on: the support the grasp target
+    (goal reaching, grasping) rests on, or the one whose surface holds the placement's target
+    area; ("", "") when none matches."""
+    object_id = str(rec.get("object_id", ""))
+    if int(rec.get("task", 1)) != 2 and object_id:
+        name = layout.object(object_id).support
+        return furniture_kind(layout.support(name).owner), name
+    centre = np.asarray(rec["target_center"], np.float64)
+    best, best_d = None, float("inf")
+    for sup in layout.supports:
+        if abs(float(sup.center[2]) - centre[2]) > 1e-3:
+            continue
+        uv = np.abs(sup.local_xy(centre[None, :2])[0])
+        if (uv <= sup.size / 2 + 1e-3).all() and float(np.linalg.norm(uv)) < best_d:
+            best, best_d = sup, float(np.linalg.norm(uv))
+    return (furniture_kind(best.owner), best.name) if best is not None else ("", "")
 
 
 def target_points(rec: dict, data_config, count: int = 2048) -> np.ndarray:
@@ -171,12 +198,13 @@ class DatasetCases:
         obs = observation_for(rec, self.task_name, sample, self.data_config, self.scene_config, self.robot)
         gt = ground_truth(rec, self.task_name, self.data_config)
         obj_pts = target_points(rec, self.data_config) if self.task_name == "grasp" else None
+        support, support_name = record_support(rec, _geometry_layout(rec, self.data_config))
         return EvalCase(
             case_id=self.case_id(i), set_name=self.set_name, task_name=self.task_name, index=i, task=task,
             observation=obs, q0=np.asarray(rec["q0"], np.float64), collision=gt,
             expert=np.asarray(rec["trajectory"], np.float64), category=str(rec["object_category"]),
-            object_points=obj_pts,
+            object_points=obj_pts, support=support,
             meta={"layout_seed": int(rec["layout_seed"]), "task_seed": int(rec["task_seed"]), "record": int(r),
-                  "directory": str(self.directory)},
+                  "directory": str(self.directory), "support": support_name},
         )
 

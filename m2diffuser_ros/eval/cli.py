@@ -5,10 +5,12 @@
     m2diffuser-eval --task goal --set one --methods expert,ompl --limit 5 --out runs/eval-smoke
     m2diffuser-eval --task goal --set one --methods guided,langevin --langevin-steps 50,500,1000,2000 \\
         --limit 100 --out runs/table5
-    m2diffuser-eval --report-only --out docs/results     # re-render tables and plots from raw/
+    m2diffuser-eval --report-only --out docs/results     # re-render tables, plots and failures.md from raw/
 
-Writes <out>/results.md, results.csv, raw/<set>/<task>/<case>.json and PNG plots. Interrupted runs
-resume (finished method runs on disk are kept); --no-resume reruns the given methods.
+Writes <out>/results.md, results.csv, failures.md, failures.json (where the failures are: reason, body
+part, support furniture, waypoint), raw/<set>/<task>/<case>.json and PNG plots. Interrupted runs resume
+(finished method runs on disk are kept); --no-resume reruns the given methods. The breakdown alone, from
+raw/: python -m m2diffuser_ros.eval.breakdown <out>
 """
 
 from __future__ import annotations

@@ -62,7 +62,11 @@ class ExpertMethod:
 
 
 class PlannerMethod:
-    """A MotionPlanner (guided, unguided or langevin) run on the case's task and observation."""
+    """A MotionPlanner (guided, unguided or langevin) run on the case's task and observation.
+
+    info: planner_valid (PlanResult.success: the node would publish the plan), path (which planner
+    path made it: "sampled", "repaired", "fallback"; "" when refused), plan_b_notes (what plan B
+    tried and why it failed), the candidates and timings."""
 
     tasks = ("goal", "grasp", "place")
 
@@ -73,6 +77,8 @@ class PlannerMethod:
         result = self.planner.plan(case.task, case.observation, case.q0, seed=seed)
         info = {"planner_valid": bool(result.success), "candidates_valid": int(result.num_valid),
                 "candidates": len(result.candidates), "reason": result.reason,
+                "path": str(getattr(result, "path", "sampled" if result.success else "") or ""),
+                "plan_b_notes": list(getattr(result, "plan_b_notes", [])),
                 "timings": {k: round(float(v), 4) for k, v in result.timings.items()}}
         return MethodOutput(np.asarray(result.trajectory, np.float64), float(result.timings["total"]), info)
 

@@ -19,11 +19,13 @@ import math
 import numpy as np
 import torch
 
+from ..robot.kinematics import GRIPPER_LINKS
 from ..robot.model import RobotModel, gripper_boxes
 from ..task_error import goal_errors, grasp_errors, place_errors, rotation_angle_deg
 from ..tasks import GoalTask, GraspTask, PlaceTask
 from .collision import CollisionModel
 from .config import MetricsConfig, SparcConfig
+from .outcome import PATHS, ground_truth_success, is_planner, plan_path, published, published_success
 
 
 # ---------------------------------------------------------------------------------------- SPARC
@@ -80,32 +82,53 @@ def is_smooth(config_sparc: float, ee_sparc: float, threshold: float = -1.6) -> 
 
 
 # ---------------------------------------------------------------------------------- violations
-def collision_depths(robot: RobotModel, q: torch.Tensor, model: CollisionModel, task, config: MetricsConfig) -> np.ndarray:
-    """Penetration depth (H,) in m (0 where free) of the robot with the scene at each waypoint [P, C].
+BODY_PARTS = ("base", "arm", "gripper", "held_object")
+
+
+def point_parts(robot: RobotModel, count: int) -> np.ndarray:
+    """(count,) index into BODY_PARTS of each of ``robot.surface_points(q, count)``: the base is link
+    base_link, the gripper the flange and finger links (kinematics.GRIPPER_LINKS), the arm every Gen3
+    link from arm_base_link to the bracelet."""
+    _, frames = robot.local_surface_points(count)
+    names = [robot.frame_names[f] for f in frames]
+    return np.array([0 if n == "base_link" else 2 if n in GRIPPER_LINKS else 1 for n in names], dtype=np.int64)
+
+
+def part_depths(robot: RobotModel, q: torch.Tensor, model: CollisionModel, task, config: MetricsConfig) -> np.ndarray:
+    """Penetration depth (H, 4) in m (0 where free) of each body part (BODY_PARTS order) with the scene [P, C].
 
     The robot is ``config.surface_points`` (1024) surface points per waypoint (the paper's dense
-    robot points); depth = max(0, -min signed distance). The target object is an obstacle at every
-    waypoint except the last of a grasp (the grasp check judges that contact; the paper's code
-    skips the last waypoint of grasps and placements altogether, we keep the rest of the scene
-    there). For a placement the held object (``config.held_points`` of its points) must not
-    penetrate the scene either, except at the last waypoint, where it rests on its support (the
-    placement check's height band judges that).
+    robot points); a part's depth = max(0, -min signed distance of its points). The target object
+    is an obstacle at every waypoint except the last of a grasp (the grasp check judges that
+    contact; the paper's code skips the last waypoint of grasps and placements altogether, we keep
+    the rest of the scene there). For a placement the held object (``config.held_points`` of its
+    points) must not penetrate the scene either, except at the last waypoint, where it rests on its
+    support (the placement check's height band judges that); it is 0 for the other tasks.
     """
     H = q.shape[0]
+    out = torch.zeros(H, len(BODY_PARTS), dtype=torch.float64)
     with torch.no_grad():
         poses = robot.link_poses(q)
         surf = robot.surface_points(q, config.surface_points, poses=poses)  # (H, N, 3)
         d = model.robot_distance(robot, surf)
         if isinstance(task, GraspTask):
             d[-1] = model.robot_distance(robot, surf[-1], include_target=False)
-        depth = (-d.min(dim=-1).values).clamp(min=0.0)
+        parts = torch.as_tensor(point_parts(robot, surf.shape[-2]), device=d.device)
+        for k in range(3):
+            if bool((parts == k).any()):
+                out[:, k] = (-d[:, parts == k].min(dim=-1).values).clamp(min=0.0).double().cpu()
         if isinstance(task, PlaceTask) and H > 1:
             tcp = robot.tcp_pose(q[:-1], poses[:-1])
             held = _held_points(task, config.held_points, q.dtype)
             pts = held @ tcp[:, :3, :3].transpose(-1, -2) + tcp[:, None, :3, 3]  # (H-1, M, 3)
-            hd = (-model.distance(pts).min(dim=-1).values).clamp(min=0.0)
-            depth[:-1] = torch.maximum(depth[:-1], hd)
-    return depth.double().cpu().numpy()
+            out[:-1, 3] = (-model.distance(pts).min(dim=-1).values).clamp(min=0.0).double().cpu()
+    return out.numpy()
+
+
+def collision_depths(robot: RobotModel, q: torch.Tensor, model: CollisionModel, task, config: MetricsConfig) -> np.ndarray:
+    """Penetration depth (H,) in m (0 where free) of the robot (and a held object) with the scene at
+    each waypoint [P, C]: the deepest of ``part_depths``."""
+    return part_depths(robot, q, model, task, config).max(axis=-1)
 
 
 def _held_points(task: PlaceTask, count: int, dtype) -> torch.Tensor:
@@ -121,8 +144,13 @@ def self_collision_depth(robot: RobotModel, q: torch.Tensor) -> np.ndarray:
 
 def joint_limit_excess(robot: RobotModel, q: np.ndarray) -> float:
     """Largest excursion (m or rad) of any joint beyond its position limits, 0 if within [P, C]."""
+    return float(waypoint_limit_excess(robot, q).max())
+
+
+def waypoint_limit_excess(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(H,) largest excursion (m or rad) of any joint beyond its position limits at each waypoint."""
     lim = robot.joint_limits(torch.float64).numpy()
-    return float(np.maximum(np.maximum(lim[:, 0] - q, q - lim[:, 1]), 0.0).max())
+    return np.maximum(np.maximum(lim[:, 0] - q, q - lim[:, 1]), 0.0).max(axis=-1)
 
 
 def step_limit_ratio(robot: RobotModel, q: np.ndarray) -> float:
@@ -233,6 +261,10 @@ def evaluate_trajectory(robot: RobotModel, trajectory: np.ndarray, task, model: 
     success [P]: the task check passes and the trajectory is physically valid: no scene collision
     (deeper than ``collision_tolerance``), no self-collision, no joint beyond its limits.
     ``expert``: the expert trajectory of the same task, for the end-effector path comparison.
+    Where it fails: collision_waypoint / self_collision_waypoint, the first waypoint of a scene /
+    self-collision (-1: none); collision_part, the body part (BODY_PARTS) deepest in the scene at
+    the first scene-colliding waypoint ("" when free); first_violation_waypoint, the first waypoint
+    with a scene or self-collision or a joint beyond its limits (-1: none).
     """
     q = np.asarray(trajectory, dtype=np.float64)
     if q.ndim != 2 or q.shape[1] != 10 or len(q) < 2 or not np.isfinite(q).all():
@@ -240,10 +272,12 @@ def evaluate_trajectory(robot: RobotModel, trajectory: np.ndarray, task, model: 
     qt = torch.as_tensor(q)
     with torch.no_grad():
         tcp = robot.tcp_pose(qt).numpy()
-    depth = collision_depths(robot, qt, model, task, config)
+    parts = part_depths(robot, qt, model, task, config)
+    depth = parts.max(axis=-1)
     self_depth = self_collision_depth(robot, qt)
     scene_hit = depth > config.collision_tolerance
     self_hit = self_depth > config.self_collision_tolerance
+    limit_hit = waypoint_limit_excess(robot, q) > config.limit_tolerance
     limit = joint_limit_excess(robot, q)
     cs, es = speed_profiles(q, tcp[:, :3, 3], config.dt)
     config_sparc = sparc(cs, 1.0 / config.dt, config.sparc)
@@ -256,8 +290,11 @@ def evaluate_trajectory(robot: RobotModel, trajectory: np.ndarray, task, model: 
         "physically_valid": bool(physical),
         "scene_collision": bool(scene_hit.any()),
         "collision_depth_m": float(depth.max()),
-        "collision_waypoint": int(np.argmax(scene_hit)) if scene_hit.any() else -1,
+        "collision_waypoint": _first(scene_hit),
+        "collision_part": BODY_PARTS[int(np.argmax(parts[_first(scene_hit)]))] if scene_hit.any() else "",
         "self_collision": bool(self_hit.any()),
+        "self_collision_waypoint": _first(self_hit),
+        "first_violation_waypoint": _first(scene_hit | self_hit | limit_hit),
         "self_collision_depth_m": float(self_depth.max()),
         "joint_limit_violation": bool(limit > config.limit_tolerance),
         "joint_limit_excess": limit,
@@ -277,6 +314,11 @@ def evaluate_trajectory(robot: RobotModel, trajectory: np.ndarray, task, model: 
             e_m, e_deg = ee_path(robot.tcp_pose(torch.as_tensor(np.asarray(expert, np.float64))).numpy())
         out["expert_ee_path_m"], out["expert_ee_path_deg"] = float(e_m[-1]), float(e_deg[-1])
     return out
+
+
+def _first(flags: np.ndarray) -> int:
+    """Index of the first True of (H,) flags, -1 when none."""
+    return int(np.argmax(flags)) if flags.any() else -1
 
 
 # ---------------------------------------------------------------------------------- aggregates
@@ -301,11 +343,22 @@ def _percentiles(times: list) -> dict[str, float]:
     return {f"time_all_p{q}_s": float(np.percentile(v, q)) if len(v) else float("nan") for q in (50, 95, 99)}
 
 
+def _path_shares(records: list[dict]) -> dict[str, float]:
+    """path_<p>_pct: the share (%) of the planner's published plans made by each path (outcome.PATHS)."""
+    paths = [plan_path(r) for r in records if published(r) and is_planner(r)]
+    return {f"path_{p}_pct": _rate(x == p for x in paths) for p in PATHS}
+
+
 def aggregate(records: list[dict]) -> dict[str, float]:
     """Table figures over records of one method (dicts with ``metrics`` and ``solve_time_s``).
 
     n: tasks; planned: tasks where the method returned a trajectory (OMPL may not).
-    success_pct [P, Table II]: successful tasks over all tasks. time_* [P]: wall time of the
+    published_success_pct (the headline): tasks whose plan was published (outcome.published: the
+    planner's validity check passed) and succeeds against the ground truth, over all tasks;
+    published_pct: tasks with a published plan. success_pct [P, Table II]: tasks whose trajectory
+    succeeds against the ground truth, published or not, over all tasks. path_sampled/repaired/
+    fallback_pct: the share of the published plans each planner path made (nan for the
+    methods that are not the planner). time_* [P]: wall time of the
     successful plans only, mean ± std (and median). Over the returned trajectories [P, Table III]:
     collision_pct, scene or self-collision; scene/self_collision_pct separately; depth_*_cm, the
     average and median of each colliding case's deepest scene penetration (one value per colliding
@@ -330,7 +383,10 @@ def aggregate(records: list[dict]) -> dict[str, float]:
                  if r["metrics"].get("expert_ee_path_deg", 0) > 1e-9]
     return {
         "n": n, "planned": len(planned), "errors": sum(1 for r in records if r.get("error")),
-        "success_pct": _rate(bool(r.get("metrics") and r["metrics"]["success"]) for r in records),
+        "published_success_pct": _rate(published_success(r) for r in records),
+        "published_pct": _rate(published(r) for r in records),
+        "success_pct": _rate(ground_truth_success(r) for r in records),
+        **_path_shares(records),
         "time_mean_s": t_mean, "time_std_s": t_std, "time_median_s": _median(times),
         "time_all_mean_s": _mean_std(r.get("solve_time_s") for r in records)[0],
         **_percentiles([r.get("solve_time_s") for r in records]),

@@ -1,8 +1,11 @@
-"""results.md (tables shaped like the paper's II, III, IV, V), results.csv and PNG plots from raw records.
+"""results.md (tables shaped like the paper's II, III, IV, V), results.csv and PNG plots from raw records,
+with the failure breakdown (breakdown.py) beside them.
 
 Rows are grouped by test set, task and method in the order the methods were given (the paper's
 order: expert, with optimization, without, Langevin, OMPL). Percentages over tasks; times in s;
-depths in cm; path lengths in m and degrees.
+depths in cm; path lengths in m and degrees. Success leads as a robot sees it: published (the
+planner's validity check passed) and successful against the ground truth (outcome.py); the
+ground-truth success of every returned trajectory, published or not, stays beside it.
 """
 
 from __future__ import annotations
@@ -17,10 +20,12 @@ import numpy as np
 from .config import SETS, TASKS
 from .methods import label
 from .metrics import aggregate
+from .outcome import published_success
 
 SET_TITLES = {"one": "Test set one (seen layouts)", "two": "Test set two (unseen layouts)"}
 TASK_TITLES = {"goal": "goal reaching", "grasp": "grasping", "place": "placement"}
-CSV_FIELDS = ("set", "task", "method", "label", "category", "n", "planned", "errors", "success_pct", "time_mean_s",
+CSV_FIELDS = ("set", "task", "method", "label", "category", "n", "planned", "errors", "published_success_pct",
+              "success_pct", "published_pct", "path_sampled_pct", "path_repaired_pct", "path_fallback_pct", "time_mean_s",
               "time_std_s", "time_median_s", "time_all_mean_s", "time_all_p50_s", "time_all_p95_s", "time_all_p99_s", "collision_pct", "scene_collision_pct", "self_collision_pct",
               "depth_mean_cm", "depth_median_cm", "config_sparc", "ee_sparc", "smooth_pct", "smooth_paper_pct",
               "joint_violation_pct", "step_violation_pct", "task_ok_pct", "ee_path_m_mean", "ee_path_m_std",
@@ -85,16 +90,19 @@ def tables(rows: list[dict]) -> list[str]:
     main = [r for r in rows if r["category"] == "all"]
     keys = list(dict.fromkeys((r["set"], r["task"]) for r in main))
     lines = ["## Table II: success and solving time", "",
-             "Success: the task check passes and the trajectory is free of scene collision, self-collision and "
-             "joint-limit violations (ground truth geometry). Time: wall time of the successful plans, mean ± std "
+             "Published & successful: the plan was published (the planner's validity check passed; the expert's and "
+             "OMPL's returned paths count as published) and succeeds against the ground truth. Success: the task "
+             "check passes and the trajectory is free of scene collision, self-collision and joint-limit violations "
+             "(ground truth geometry), published or not. Time: wall time of the successful plans, mean ± std "
              "(median beside it); the expert's time is not measured per task. The last column: percentiles of every "
              "plan's time, successful or not (the latency a caller sees).", ""]
-    body = [[SET_TITLES.get(s, s), TASK_TITLES.get(t, t), r["label"], f"{r['n']}", _f(r["success_pct"]),
-             _pm(r["time_mean_s"], r["time_std_s"]), _f(r["time_median_s"]),
+    body = [[SET_TITLES.get(s, s), TASK_TITLES.get(t, t), r["label"], f"{r['n']}", _f(r["published_success_pct"]),
+             _f(r["success_pct"]), _pm(r["time_mean_s"], r["time_std_s"]), _f(r["time_median_s"]),
              " / ".join(_f(r.get(f"time_all_p{q}_s", float("nan"))) for q in (50, 95, 99))]
             for s, t in keys for r in main if (r["set"], r["task"]) == (s, t)]
-    lines += _table(["Test set", "Task", "Method", "Tasks", "Success (%) ↑", "Solving time (s) ↓", "Median time (s)",
-                     "Every plan p50 / p95 / p99 (s)"], body)
+    lines += _table(["Test set", "Task", "Method", "Tasks", "Published & successful (%) ↑", "Success (%)",
+                     "Solving time (s) ↓", "Median time (s)", "Every plan p50 / p95 / p99 (s)"], body)
+    lines += _path_table(main)
     lines += ["## Table III: physical metrics", "",
               "Over the trajectories each method returned. Collision rate: scene or self-collision (scene / self "
               "apart). Depths: each colliding trajectory's deepest scene penetration, average and median over the "
@@ -126,11 +134,27 @@ def tables(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _path_table(main: list[dict]) -> list[str]:
+    """The planner's published plans by the path that made them (sampled, repaired, fallback)."""
+    rs = [r for r in main if math.isfinite(r.get("path_sampled_pct", float("nan")))]
+    if not rs:
+        return []
+    lines = ["**Planner paths.** Published plans (% of tasks) and the share of them each path of the planner made: "
+             "sampled (a sampled candidate passed), repaired (a failing candidate polished again), fallback (the "
+             "classical planner).", ""]
+    body = [[SET_TITLES.get(r["set"], r["set"]), TASK_TITLES.get(r["task"], r["task"]), r["label"], _f(r["published_pct"]),
+             _f(r["path_sampled_pct"]), _f(r["path_repaired_pct"]), _f(r["path_fallback_pct"])] for r in rs]
+    return lines + _table(["Test set", "Task", "Method", "Published (%)", "Sampled (%)", "Repaired (%)", "Fallback (%)"],
+                          body)
+
+
 def _category_tables(rows: list[dict]) -> list[str]:
     cat_rows = [r for r in rows if r["task"] in ("grasp", "place")]
     if not cat_rows:
         return []
-    lines = ["## Table IV: success (%) per object category", ""]
+    lines = ["## Table IV: success (%) per object category", "",
+             "Published & successful, with the success of every returned trajectory (published or not) in "
+             "parentheses.", ""]
     for s, t in dict.fromkeys((r["set"], r["task"]) for r in cat_rows):
         rs = [r for r in cat_rows if (r["set"], r["task"]) == (s, t)]
         cats = sorted({r["category"] for r in rs if r["category"] != "all"})
@@ -138,7 +162,8 @@ def _category_tables(rows: list[dict]) -> list[str]:
         get = {(r["method"], r["category"]): r for r in rs}
         counts = {c: get[(methods[0], c)]["n"] if (methods[0], c) in get else 0 for c in cats}
         lines += [f"**{SET_TITLES.get(s, s)}, {TASK_TITLES.get(t, t)}** (tasks per category in the header)", ""]
-        body = [[label(m)] + [_f(get[(m, c)]["success_pct"]) if (m, c) in get else "—" for c in ["all", *cats]] for m in methods]
+        body = [[label(m)] + [f"{_f(get[(m, c)]['published_success_pct'])} ({_f(get[(m, c)]['success_pct'])})"
+                              if (m, c) in get else "—" for c in ["all", *cats]] for m in methods]
         lines += _table(["Method", "All"] + [f"{c} ({counts[c]})" for c in cats], body)
     return lines
 
@@ -156,9 +181,10 @@ def _langevin_table(main: list[dict]) -> list[str]:
         steps = r["method"].split("-")[1] if r["method"].startswith("langevin-") else "50"
         prior = "✗" if r["method"].startswith("langevin-") else "✓"
         body.append([SET_TITLES.get(r["set"], r["set"]), TASK_TITLES.get(r["task"], r["task"]), prior, steps, f"{r['n']}",
-                     _f(r["success_pct"]), _f(r["depth_mean_cm"]), _f(r["collision_pct"]), _f(r["time_all_mean_s"])])
-    return lines + _table(["Test set", "Task", "Diffusion prior", "Iterative steps", "Tasks", "Succ. rate (%)",
-                           "Coll. depth (cm)", "Coll. rate (%)", "Time per plan (s)"], body)
+                     _f(r["published_success_pct"]), _f(r["success_pct"]), _f(r["depth_mean_cm"]), _f(r["collision_pct"]),
+                     _f(r["time_all_mean_s"])])
+    return lines + _table(["Test set", "Task", "Diffusion prior", "Iterative steps", "Tasks", "Published & succ. (%)",
+                           "Succ. rate (%)", "Coll. depth (cm)", "Coll. rate (%)", "Time per plan (s)"], body)
 
 
 def cost_table(rows: list[dict], records: list[dict]) -> list[str]:
@@ -229,10 +255,10 @@ def _category_plot(plt, rs, methods, path: Path, s: str) -> list[Path]:
             vals = []
             for c in cats:
                 sel = [r for r in rs if r["task"] == t and r["method"] == m and r["category"] == c]
-                vals.append(100.0 * sum(bool(r.get("metrics") and r["metrics"]["success"]) for r in sel) / max(1, len(sel)))
+                vals.append(100.0 * sum(map(published_success, sel)) / max(1, len(sel)))
             ax.bar(np.arange(len(cats)) + (k - (len(ms) - 1) / 2) * width, vals, width, label=label(m))
         ax.set_xticks(range(len(cats)), cats, fontsize=8)
-        ax.set_ylabel("success (%)")
+        ax.set_ylabel("published & successful (%)")
         ax.set_ylim(0, 100)
         ax.set_title(f"{TASK_TITLES[t]}: success per object category", fontsize=10)
         ax.legend(fontsize=7, ncol=3)
@@ -272,13 +298,18 @@ def _path_plot(plt, rs, methods, path: Path, s: str) -> list[Path]:
 
 
 def write_report(records: list[dict], out: str | Path, header: list[str] | None = None, plots: bool = True) -> Path:
-    """results.md + results.csv (+ PNGs) in ``out``; returns the path of results.md."""
+    """results.md + results.csv (+ PNGs) and failures.md + failures.json in ``out``; returns the path of results.md."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = summarize(records)
     write_csv(rows, out / "results.csv")
     files = plot(records, out) if plots and records else []
-    lines = ["# M2Diffuser benchmark results", ""] + (header or []) + [""] + tables(rows) + cost_table(rows, records)
+    from .breakdown import write_breakdown
+
+    write_breakdown(records, out)
+    lines = ["# M2Diffuser benchmark results", ""] + (header or []) + [
+        "- Where the failures are (reason, body part, support furniture, waypoint): [failures.md](failures.md)", ""]
+    lines += tables(rows) + cost_table(rows, records)
     from ..physics.report import has_physics, physics_tables
 
     if has_physics(records):

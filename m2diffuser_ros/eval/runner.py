@@ -4,6 +4,9 @@ Raw results go to ``<out>/raw/<set>/<task>/<case_id>.json`` as soon as a method 
 interrupted run resumes where it stopped (a case whose methods are all on disk is not even built).
 Without resume the given methods run again; other methods' results in the file are kept.
 A method that raises on a case is recorded with its error and counted as a failure; the run goes on.
+A record names its case (ids, object category, support furniture kind), the method, its metrics
+(metrics.evaluate_trajectory, with where it failed) and the method's info (the planner's verdict
+and path).
 """
 
 from __future__ import annotations
@@ -82,8 +85,8 @@ def evaluate_case(case, methods, robot: RobotModel, config: EvalConfig, seed: in
             continue
         t0 = time.perf_counter()
         record = {"case_id": case.case_id, "set": case.set_name, "task": case.task_name, "index": case.index,
-                  "category": case.category, "method": method.name, "label": label(method.name), "seed": seed,
-                  "solve_time_s": None, "metrics": None, "info": {}, "error": None}
+                  "category": case.category, "support": getattr(case, "support", ""), "method": method.name,
+                  "label": label(method.name), "seed": seed, "solve_time_s": None, "metrics": None, "info": {}, "error": None}
         try:
             out = method.run(case, seed)
             record["solve_time_s"], record["info"] = out.solve_time_s, out.info
@@ -169,17 +172,20 @@ def run(groups, methods, robot: RobotModel, config: EvalConfig, out: str | Path,
 def _unbuildable(group, i: int, methods, seed: int, error: str) -> list[dict]:
     """Failure records for a case that did not build (retried on resume)."""
     return [{"case_id": group.case_id(i), "set": group.set_name, "task": group.task_name, "index": i, "category": "",
-             "method": m.name, "label": label(m.name), "seed": seed, "solve_time_s": None, "metrics": None, "info": {},
-             "error": error} for m in methods]
+             "support": "", "method": m.name, "label": label(m.name), "seed": seed, "solve_time_s": None, "metrics": None,
+             "info": {}, "error": error} for m in methods]
 
 
-def load_results(out: str | Path) -> list[dict]:
-    """Every record under ``<out>/raw`` (sorted by set, task, case, method)."""
+def load_results(out: str | Path, with_case: bool = False) -> list[dict]:
+    """Every record under ``<out>/raw`` (sorted by set, task, case, method); with_case: each record
+    also gets its case's stored description (ids, meta) under "case"."""
     records = []
     for f in sorted((Path(out) / "raw").rglob("*.json")):
         data = json.loads(f.read_text())
         build_s = data.get("case", {}).get("build_s")
         for r in data.get("results", {}).values():
             r.setdefault("build_s", build_s)
+            if with_case:
+                r["case"] = data.get("case", {})
             records.append(r)
     return records
