@@ -22,6 +22,7 @@ guidance:
   min_variance: 0.0
   surface_points: 64    # robot points per waypoint for the guidance and polish costs (validity uses 1024)
   collision: {weight: 1.0, margin: 0.03, active_below: 10, held_points: 64, held_margin: 0.015}  # held_*: placement, the held object at every waypoint but the last
+  footprint: {weight: 1.0, margin: 0.04, spacing: 0.04, active_below: 10}  # the base footprint on the scan's floor map (legs, low boards)
   smoothness: {weight: 2.0, base_weight: 1.0, arm_weight: 1.0, active_below: 10}
   joint_limits: {weight: 10.0, margin: 0.02, active_below: 10}
   step_limits: {weight: 10.0, active_below: 10}
@@ -61,6 +62,27 @@ validity:
   grasp_finger_depth_m: 0.005  # scanned target points may reach this deep into the open fingers / palm
   place_min_overlap: 0.5
   place_max_tilt_deg: 15.0
+  footprint_clearance: 0.01   # m: the base footprint's clearance on the floor map (2 cm cells; null: not checked)
+  footprint_spacing: 0.02     # m between the footprint's points
+route:                  # the base route on the scan's floor map (planner/route.py)
+  enabled: true
+  seeded: 4             # candidates whose base comes closest to the floor map's obstacles are re-laid along the route
+  radius: 0.28          # m: the route's clearance (the base is 0.50 m wide)
+  factor: 2             # floor-map cells per route cell (4 cm)
+  min_clearance: 0.02   # m: a candidate whose footprint keeps this everywhere stays as sampled
+  smoothing: 10         # Laplacian iterations on the grid path
+fallback:               # plan B when no sampled candidate is valid (planner/fallback.py); PlanResult.path says which stage planned
+  repair: true          # first polish the best failing candidates again, at denser robot points
+  repair_candidates: 4
+  repair_iterations: 20
+  repair_surface_points: 256
+  rrt: true             # then OMPL RRTConnect in the scan from q0 to the best candidates' ends (the grasp's approach / the descent kept)
+  goals: 3              # end configurations tried
+  time_limit_s: 1.0     # RRTConnect per goal
+  simplify_time_s: 0.3  # OMPL's shortcut of the path found
+  range: 1.0            # RRTConnect's largest extension (joint units)
+  resolution: 0.03      # largest per-joint change between checked states along an edge
+  budget_s: 4.0         # plan B's whole time; no goal is started once it is spent
 langevin:
   steps: 50
   alpha_start: 0.3

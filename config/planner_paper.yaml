@@ -6,3 +6,7 @@
 denoising_steps: 0      # all T timesteps (DDPM)
 polish:
   enabled: false
+route: {enabled: false}  # no base route
+fallback:               # no plan B: the sampler's candidates alone
+  repair: false
+  rrt: false

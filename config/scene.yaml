@@ -23,3 +23,8 @@ scene:
     obstacle_labels_grasp: [0, 1]       # scene + target object
     obstacle_labels_placement: [0, 2]   # scene + placement area (the held object is not an obstacle)
     obstacle_labels_goal: [0, 1, 2]
+  floor:                      # the obstacles the base body can hit, projected onto the floor (scene/floor.py)
+    enabled: true
+    min_height: 0.02
+    max_height: 0.40          # the base is 0.30 m tall, the arm's pedestal 0.35 m
+    cell: 0.02                # a 3.5 cm leg is two cells (the 3D SDF's 4 cm voxels miss it)

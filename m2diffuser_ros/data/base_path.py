@@ -1,7 +1,7 @@
-"""A 2D shortest path for the base, used to initialise the expert's trajectory optimization.
+"""A 2D shortest path for the base: the expert's initial trajectory, and the planner's route on the scan.
 
-Obstacles below ``z_max`` (the base body and arm mount) are projected onto the floor, inflated by
-the base radius with scipy's distance transform, and the free cells form an 8-connected grid graph
+Obstacles below ``z_max`` (the base body and arm mount) are projected onto the floor (a layout's voxels,
+or the scan's floor map), inflated by the base radius with scipy's distance transform, and the free cells form an 8-connected grid graph
 whose edges cost length x (1 + proximity penalty); scipy.sparse.csgraph's Dijkstra finds the path.
 Straight lines through a table are what makes a local optimizer fail; this gets around them.
 """
@@ -16,18 +16,17 @@ from .voxels import LayoutGeometry
 
 
 class BaseRoadmap:
-    """Grid graph of the free floor of a layout (world x/y)."""
+    """Grid graph of the free floor (x/y) of an occupancy grid ``occupied`` (X, Y) with cell centres
+    ``origin + cell * (i, j)``: cells farther than ``radius`` from every occupied cell are free."""
 
-    def __init__(self, geometry: LayoutGeometry, z_max: float = 0.5, radius: float = 0.33, factor: int = 2):
-        f = geometry.frame
-        kz = max(1, int(round(z_max / f.pitch)))
-        occ = geometry.count[:, :, :kz].any(-1)
-        nx, ny = occ.shape[0] // factor, occ.shape[1] // factor
-        occ = occ[: nx * factor, : ny * factor].reshape(nx, factor, ny, factor).any((1, 3))
-        self.cell = f.pitch * factor
-        self.origin = f.origin[:2] + 0.5 * f.pitch * (factor - 1)
+    def __init__(self, occupied: np.ndarray, origin, cell: float, radius: float = 0.33):
+        occ = np.asarray(occupied, bool)
+        nx, ny = occ.shape
+        self.cell = float(cell)
+        self.origin = np.asarray(origin, np.float64)[:2]
         dist = ndimage.distance_transform_edt(~occ) * self.cell
         self.free = dist > radius
+        self.clearance = dist
         penalty = 1.0 + 3.0 * np.exp(-(dist - radius) / 0.15)
         self.shape = occ.shape
         idx = np.arange(nx * ny).reshape(nx, ny)
@@ -45,6 +44,15 @@ class BaseRoadmap:
         n = nx * ny
         self.graph = sparse.coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
         _, self.component = csgraph.connected_components(self.graph, directed=False)
+
+    @classmethod
+    def from_layout(cls, geometry: LayoutGeometry, z_max: float = 0.5, radius: float = 0.33, factor: int = 2) -> BaseRoadmap:
+        """The free floor of a layout's voxelised geometry: voxels below ``z_max`` (the base body and arm mount)
+        projected onto the floor, ``factor`` x ``factor`` voxels a cell."""
+        f = geometry.frame
+        kz = max(1, int(round(z_max / f.pitch)))
+        occ = geometry.count[:, :, :kz].any(-1)
+        return cls(downsample_any(occ, factor), f.origin[:2] + 0.5 * f.pitch * (factor - 1), f.pitch * factor, radius)
 
     def _node(self, xy: np.ndarray, component: int | None = None) -> int:
         """Nearest free cell to world ``xy`` (within ``component`` if given), -1 if none."""
@@ -76,18 +84,35 @@ class BaseRoadmap:
 
     def path(self, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
         """(N, 2) world polyline from start to goal through free cells, or None if disconnected."""
+        return self.paths_from(start_xy, np.asarray(goal_xy)[None])[0]
+
+    def paths_from(self, start_xy: np.ndarray, goals_xy: np.ndarray) -> list[np.ndarray | None]:
+        """For each goal of goals_xy (K, 2): the (N, 2) polyline from start_xy through free cells, or None if
+        it is not connected to the start; one Dijkstra search for them all."""
         s = self._node(start_xy)
-        g = self._node(goal_xy, int(self.component[s])) if s >= 0 else -1
-        if s < 0 or g < 0:
-            return None
+        if s < 0:
+            return [None] * len(goals_xy)
         _, pred = csgraph.dijkstra(self.graph, directed=False, indices=s, return_predecessors=True)
-        if s != g and pred[g] < 0:
-            return None
-        nodes = [g]
-        while nodes[-1] != s:
-            nodes.append(int(pred[nodes[-1]]))
-        pts = np.array([self._xy(n) for n in nodes[::-1]])
-        return np.vstack([start_xy, pts[1:-1], goal_xy]) if len(pts) > 2 else np.vstack([start_xy, goal_xy])
+        out = []
+        for goal_xy in np.atleast_2d(goals_xy):
+            g = self._node(goal_xy, int(self.component[s]))
+            if g < 0 or (s != g and pred[g] < 0):
+                out.append(None)
+                continue
+            nodes = [g]
+            while nodes[-1] != s:
+                nodes.append(int(pred[nodes[-1]]))
+            pts = np.array([self._xy(n) for n in nodes[::-1]])
+            out.append(np.vstack([start_xy, pts[1:-1], goal_xy]) if len(pts) > 2 else np.vstack([start_xy, goal_xy]))
+        return out
+
+
+def downsample_any(occupied: np.ndarray, factor: int) -> np.ndarray:
+    """(X // factor, Y // factor) bool: whether any cell of each factor x factor block is occupied."""
+    if factor <= 1:
+        return np.asarray(occupied, bool)
+    nx, ny = occupied.shape[0] // factor, occupied.shape[1] // factor
+    return occupied[: nx * factor, : ny * factor].reshape(nx, factor, ny, factor).any((1, 3))
 
 
 def resample(polyline: np.ndarray, count: int) -> np.ndarray:

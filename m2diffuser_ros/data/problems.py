@@ -60,7 +60,7 @@ class ProblemSampler:
         self.robot, self.geo, self.cfg = robot, geometry, config
         self.layout: Layout = geometry.layout
         self._obstacles = geometry.obstacles()
-        self.roadmap = BaseRoadmap(geometry)
+        self.roadmap = BaseRoadmap.from_layout(geometry)
         self._home = home_configuration(torch.float64).numpy()
 
     # ------------------------------------------------------------------ shared pieces

@@ -163,12 +163,14 @@ def build_methods(names: list[str], config: EvalConfig, planner_config, robot: R
             polish = replace(planner_config.polish, enabled=False) if n.endswith("-raw") else planner_config.polish
             guidance = replace(planner_config.guidance, grasp_energy="learned") if learned else planner_config.guidance
             cfg = replace(planner_config, method="guided" if learned else n.removesuffix("-raw"), guidance=guidance, polish=polish)
-            if n.endswith("-raw"):
-                cfg = replace(cfg, denoising_steps=0)
+            if n.endswith("-raw"):  # the paper's method alone: no plan B either
+                cfg = replace(cfg, denoising_steps=0, route=replace(cfg.route, enabled=False),
+                              fallback=replace(cfg.fallback, repair=False, rrt=False))
             methods.append(PlannerMethod(n, MotionPlanner(model, robot, cfg)))
         elif n.startswith("langevin-"):
             steps = int(n.split("-", 1)[1])
-            cfg = replace(planner_config, method="langevin", langevin=replace(planner_config.langevin, steps=steps))
+            cfg = replace(planner_config, method="langevin", langevin=replace(planner_config.langevin, steps=steps),
+                          fallback=replace(planner_config.fallback, repair=False, rrt=False))
             methods.append(PlannerMethod(n, MotionPlanner(model, robot, cfg)))
         elif n in ("ompl", "ompl-gt"):
             methods.append(OMPLMethod(robot, config, planner_config.validity, ground_truth=n == "ompl-gt"))

@@ -9,6 +9,7 @@ from .learned_grasp import LearnedGraspEnergy
 from .terms import (
     AnalyticGraspEnergy,
     CollisionCost,
+    FootprintCost,
     GoalEnergy,
     JointLimitCost,
     PlacementEnergy,
@@ -39,6 +40,7 @@ class GuidanceConfig:
     min_variance: float = 0.0
     surface_points: int = 64
     collision: CollisionCost = field(default_factory=lambda: CollisionCost(weight=1.0, margin=0.03, active_below=10))
+    footprint: FootprintCost = field(default_factory=lambda: FootprintCost(weight=1.0, active_below=10))
     smoothness: SmoothnessCost = field(default_factory=lambda: SmoothnessCost(weight=2.0, active_below=10))
     joint_limits: JointLimitCost = field(default_factory=lambda: JointLimitCost(weight=10.0, active_below=10))
     step_limits: StepLimitCost = field(default_factory=lambda: StepLimitCost(weight=10.0, active_below=10))
@@ -66,7 +68,7 @@ class GuidanceConfig:
 
     def costs(self) -> tuple:
         """Physical-constraint terms c_i (every task)."""
-        return (self.collision, self.smoothness, self.joint_limits, self.step_limits, self.self_collision)
+        return (self.collision, self.footprint, self.smoothness, self.joint_limits, self.step_limits, self.self_collision)
 
     def energies(self) -> dict[int, object]:
         """Task energy e per task type."""

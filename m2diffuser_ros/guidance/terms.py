@@ -171,6 +171,36 @@ class CollisionCost(WeightedTerm):
         return chomp_hinge(inside, self.target_margin).sum((-1, -2))
 
 
+@dataclass(frozen=True)
+class FootprintCost(WeightedTerm):
+    """The base body against the floor map (scene/floor.py): the CHOMP hinge of the map's signed distance
+    at points filling the base's footprint (``RobotModel.footprint_points``, ``spacing`` m apart), summed
+    over points and waypoints. It sees the table legs and low boards that the scene SDF's voxels and the
+    sparse surface points miss. Zero when the observation has no floor map."""
+
+    margin: float = 0.04
+    spacing: float = 0.04
+    name: str = "footprint"
+
+    def __post_init__(self):
+        if not (self.margin > 0 and self.spacing > 0):
+            raise ValueError(f"FootprintCost.margin and spacing must be > 0, got {self.margin}, {self.spacing}")
+
+    def __call__(self, kin: TrajectoryKinematics, observation, task) -> TermValue:
+        floor = getattr(observation, "floor", None)
+        if floor is None:
+            zero = kin.q.new_zeros(kin.q.shape[0])
+            return TermValue(zero, {"footprint_min_distance_m": torch.full_like(zero, float("inf"))})
+        d = footprint_distance(floor, kin.robot, kin.q, self.spacing)  # (B, H, M)
+        return TermValue(chomp_hinge(d, self.margin).sum((-1, -2)),
+                         {"footprint_min_distance_m": d.detach().flatten(1).min(-1).values})
+
+
+def footprint_distance(floor, robot, q: torch.Tensor, spacing: float) -> torch.Tensor:
+    """Signed distance (..., M) of the floor map at the base footprint's points for configurations q (..., 10)."""
+    return floor.query(robot.footprint_on_floor(q, spacing))
+
+
 def held_object_distance(sdf, tcp: torch.Tensor, task: PlaceTask, count: int, floor_height: float | None) -> torch.Tensor:
     """Signed distance (..., M) of the held object's points, carried by TCP poses (..., 4, 4), to the
     scene SDF and the floor plane z = floor_height (None: no floor)."""

@@ -26,8 +26,10 @@ from ..resources import resolve_checkpoint
 from ..robot import DOF, RobotModel
 from ..robot.geometry import to_world_frame
 from ..scene.labels import SEGMENT_FOR_TASK_TYPE, SEGMENT_NAMES
+from .fallback import FallbackConfig, plan_b
 from .polish import PolishConfig, polish
 from .result import PlanResult
+from .route import RouteConfig, seed_along_route
 from .validity import ValidityConfig, check_candidates
 
 METHODS = ("guided", "unguided", "langevin")
@@ -47,7 +49,9 @@ class PlannerConfig:
     enough_valid: when at least this many sampled candidates are already valid, the polish is skipped, and
     otherwise only the invalid ones are polished (0: every candidate is polished). time_budget_s: a plan that has
     used this much time skips what is left of the polish and returns the best valid candidate so far, or a
-    refusal that says the budget ran out (0: no budget)."""
+    refusal that says the budget ran out (0: no budget). route: the base route on the scan's floor map, along
+    which a share of the sampled candidates is re-laid before the polish (planner/route.py). fallback: plan B when no sampled candidate is valid
+    (planner/fallback.py: repair, then OMPL RRTConnect in the scan; ``repair: false, rrt: false`` turns it off)."""
 
     num_candidates: int = 16
     method: str = "guided"
@@ -62,6 +66,8 @@ class PlannerConfig:
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     polish: PolishConfig = field(default_factory=PolishConfig)
     validity: ValidityConfig = field(default_factory=ValidityConfig)
+    route: RouteConfig = field(default_factory=RouteConfig)
+    fallback: FallbackConfig = field(default_factory=FallbackConfig)
     langevin: LangevinConfig = field(default_factory=LangevinConfig)
 
     def __post_init__(self):
@@ -159,20 +165,36 @@ class MotionPlanner:
             guidance_seconds = hook.seconds if hook else 0.0
             timings["denoising"] = time.perf_counter() - t1 - guidance_seconds
         timings["guidance"] = guidance_seconds
+        t_route = time.perf_counter()
+        trajs, _, route_note = seed_along_route(self.robot, trajs, observation, cfg.route)
+        timings["route"] = time.perf_counter() - t_route
         t_polish = time.perf_counter()
         trajs, diagnostics, reports, note = self._polish(trajs, observation, task, start)
+        note = "; ".join(n for n in (route_note, note) if n)
         timings["polish"] = time.perf_counter() - t_polish
         t2 = time.perf_counter()
         if reports is None:
             reports = check_candidates(self.robot, trajs, observation, task, cfg.validity)
-        with torch.no_grad():
-            total, values = evaluate_terms(cfg.guidance.terms_for(task.type), self.robot, trajs, observation, task,
-                                           cfg.guidance.surface_points)
-        per_candidate = [{"total": float(total[b]), **{n: float(v.value[b]) for n, v in values.items()},
-                          **{n: float(v[b]) for n, v in diagnostics.items()}} for b in range(len(reports))]
+        per_candidate = self._costs(trajs, observation, task, diagnostics)
         order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
-        best = order[0]
         timings["selection"] = time.perf_counter() - t2
+        path, plan_b_notes = ("sampled" if reports[order[0]].valid else ""), []
+        if not path and (cfg.fallback.repair or cfg.fallback.rrt):
+            t3 = time.perf_counter()
+            outcome = plan_b(self.robot, cfg.guidance, cfg.polish, cfg.fallback, trajs, reports,
+                             [c["total"] for c in per_candidate], observation, task, cfg.validity, seed)
+            plan_b_notes = outcome.notes
+            if outcome.trajectories is not None:
+                offset = len(reports)
+                for k, report in enumerate(outcome.reports):
+                    report.index = offset + k
+                per_candidate += self._costs(outcome.trajectories, observation, task, {})
+                trajs = torch.cat([trajs, outcome.trajectories.to(trajs.dtype)])
+                reports = reports + outcome.reports
+                order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
+            path = outcome.path
+            timings["plan_b"] = time.perf_counter() - t3
+        best = order[0]
         timings["total"] = time.perf_counter() - start
         traj = trajs[best].detach().double().cpu().numpy()
         traj[0] = q0.double().cpu().numpy()
@@ -190,7 +212,17 @@ class MotionPlanner:
             seed=seed,
             all_trajectories=trajs.detach().double().cpu().numpy(),
             candidate_costs=per_candidate,
+            path=path,
+            plan_b_notes=plan_b_notes,
         )
+
+    def _costs(self, trajs: torch.Tensor, observation, task, diagnostics: dict) -> list[dict[str, float]]:
+        """Per candidate of trajs (B, H, 10): the weighted total and each guidance term's value."""
+        with torch.no_grad():
+            total, values = evaluate_terms(self.config.guidance.terms_for(task.type), self.robot, trajs, observation, task,
+                                           self.config.guidance.surface_points)
+        return [{"total": float(total[b]), **{n: float(v.value[b]) for n, v in values.items()},
+                 **{n: float(v[b]) for n, v in diagnostics.items()}} for b in range(trajs.shape[0])]
 
     def _polish(self, trajs: torch.Tensor, observation, task, start: float):
         """(trajectories, diagnostics, reports or None, note): the polish of the sampled candidates, skipped when

@@ -218,10 +218,10 @@ def _end_schedule(config: PolishConfig, i: int) -> float:
 
 
 def _end_terms(guidance: GuidanceConfig, task, with_collision: bool = True) -> tuple:
-    """The guidance terms of the end objective: joint limits, the scene collision, and the task energy
+    """The guidance terms of the end objective: joint limits, the base footprint, the scene collision, and the task energy
     (goal reaching uses the exact pose error of ``_end_pose_terms`` instead)."""
     energy = () if isinstance(task, GoalTask) else (guidance.energies()[int(task.type)],)
-    return (guidance.joint_limits,) + ((guidance.collision,) if with_collision else ()) + energy
+    return (guidance.joint_limits, guidance.footprint) + ((guidance.collision,) if with_collision else ()) + energy
 
 
 def _end_pose_terms(guidance: GuidanceConfig, config: PolishConfig, tcp: torch.Tensor, task) -> torch.Tensor:

@@ -16,8 +16,11 @@ class PlanResult:
     trajectory: (H, 10) robot-centric (base frame at the start of planning); world_trajectory:
     (H, 10) with the base joints in the world frame. costs: per-term values of the best candidate
     (unweighted) and "total" (weighted). candidates: one report per candidate, in sampling order;
-    ``best`` indexes it. timings: seconds per phase (scene_encoding, denoising, guidance, selection,
-    total). method: "guided", "unguided" or "langevin". note: what the planner skipped and why (the polish
+    ``best`` indexes it; plan B's candidates follow the sampled ones. timings: seconds per phase
+    (scene_encoding, denoising, guidance, polish, selection, plan_b, total). path: which stage made the
+    plan: "sampled" (a sampled and polished candidate), "repaired" (plan B's second polish), "fallback"
+    (plan B's RRTConnect), "" when none is valid. plan_b_notes: what each stage of plan B did, and why
+    it failed. method: "guided", "unguided" or "langevin". note: what the planner skipped and why (the polish
     when enough sampled candidates were valid, or the time budget), empty when it ran everything.
     """
 
@@ -33,6 +36,8 @@ class PlanResult:
     all_trajectories: np.ndarray = field(repr=False, default=None)
     candidate_costs: list[dict[str, float]] = field(repr=False, default_factory=list)
     note: str = ""
+    path: str = ""
+    plan_b_notes: list[str] = field(default_factory=list)
 
     @property
     def report(self) -> CandidateReport:
@@ -52,5 +57,7 @@ class PlanResult:
         err = ", ".join(f"{k}={v:.3f}" for k, v in self.report.task_error.items())
         head = "success" if self.success else f"failed: {self.reason}"
         note = f" ({self.note})" if self.note else ""
+        path = f", {self.path} plan" if self.path else ""
+        plan_b = f" | plan B: {'; '.join(self.plan_b_notes)}" if self.plan_b_notes else ""
         return (f"{head} | {self.method} plan in {self.timings.get('total', 0.0):.2f} s, "
-                f"{self.num_valid}/{len(self.candidates)} candidates valid{note} | {err}")
+                f"{self.num_valid}/{len(self.candidates)} candidates valid{note}{path} | {err}{plan_b}")

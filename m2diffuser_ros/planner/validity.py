@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..guidance.terms import gripper_box_distance, held_object_distance, scene_distance
+from ..guidance.terms import footprint_distance, gripper_box_distance, held_object_distance, scene_distance
 from ..robot import JOINT_NAMES, RobotModel
 from ..task_error import task_errors
 from ..tasks import GoalTask, GraspTask, PlaceTask
@@ -30,7 +30,9 @@ class ValidityConfig:
     held_points / held_collision_tolerance: placement: the held object's points (``PlaceTask.points_in_tcp``)
     against the scene and the floor at every waypoint but the last (where it rests on its support), with
     their own tolerance (negative: a clearance; it must be smaller than the robot's, the object is lowered
-    close to the support)."""
+    close to the support). footprint_clearance (m): the base footprint's clearance required on the floor map
+    (scene/floor.py) at points ``footprint_spacing`` apart, when the observation has one: the legs and low
+    boards that the SDF's voxels cannot resolve (None: not checked)."""
 
     surface_points: int = 1024
     collision_tolerance: float = -0.01
@@ -48,6 +50,8 @@ class ValidityConfig:
     place_min_overlap: float = 0.5
     place_height_band_m: tuple[float, float] = (-0.02, 0.05)
     place_max_tilt_deg: float = 15.0
+    footprint_clearance: float | None = 0.01
+    footprint_spacing: float = 0.02
 
     def __post_init__(self):
         if self.surface_points < 1 or self.held_points < 1 or not abs(self.collision_tolerance) < 1e3 \
@@ -57,7 +61,7 @@ class ValidityConfig:
 
 # Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
 OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "held_collision_tolerance": 100.0, "self_collision_tolerance": 100.0,
-                   "limit_tolerance": 100.0, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
+                   "limit_tolerance": 100.0, "footprint_clearance": -100.0, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
                    "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "grasp_finger_depth_m": 100.0,
                    "place_min_overlap": 0.0,
                    "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
@@ -110,6 +114,7 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
             depth[:, -1] = scene_distance(contact, pts[:, -1], robot, config.floor_height).min(-1).values
         depth = depth.cpu().numpy()
         self_d = robot.self_collision_distance(q, poses=poses).cpu().numpy()
+        footprint = base_clearance(robot, observation, q, config)  # (B, H) or None
         tcp_t = robot.tcp_pose(q[:, -1])
         tcp = tcp_t.double().cpu().numpy()
         held = None
@@ -138,6 +143,11 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
                 message = (f"scene collision: clearance {d.min() * 100:.1f} cm < the {-config.collision_tolerance * 100:g} cm "
                            f"required (first at waypoint {h})")
             v.append(Violation("collision", h, float(-d.min()), message))
+        if footprint is not None and (footprint[b] < config.footprint_clearance).any():
+            h, worst = _first(footprint[b] < config.footprint_clearance), float(footprint[b].min())
+            what = f"{-worst * 100:.1f} cm deep" if worst < 0 else f"clearance {worst * 100:.1f} cm < {config.footprint_clearance * 100:g} cm"
+            v.append(Violation("footprint", h, config.footprint_clearance - worst,
+                               f"base footprint on the floor map: {what} (first at waypoint {h})"))
         if held is not None and (held[b] < -config.held_collision_tolerance).any():
             h, worst = _first(held[b] < -config.held_collision_tolerance), float(held[b].min())
             what = f"{-worst * 100:.1f} cm deep" if worst < 0 else f"clearance {worst * 100:.1f} cm < {-config.held_collision_tolerance * 100:g} cm"
@@ -160,6 +170,16 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
         v.extend(_task_violations(err, task, config))
         reports.append(CandidateReport(b, v, err))
     return reports
+
+
+def base_clearance(robot: RobotModel, observation, q: torch.Tensor, config: ValidityConfig) -> np.ndarray | None:
+    """(..., H) the base footprint's clearance (m) on the observation's floor map for q (..., H, 10); None when
+    the observation has no floor map or the check is off."""
+    floor = getattr(observation, "floor", None)
+    if floor is None or config.footprint_clearance is None:
+        return None
+    with torch.no_grad():
+        return footprint_distance(floor, robot, q, config.footprint_spacing).min(-1).values.cpu().numpy()
 
 
 def _task_violations(err: dict[str, float], task, cfg: ValidityConfig) -> list[Violation]:

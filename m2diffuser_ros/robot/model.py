@@ -15,6 +15,7 @@ import numpy as np
 import pytorch_kinematics as pk
 import torch
 
+from .footprint import footprint_box, footprint_points, place_footprint
 from .geometry import Primitive, parse_collision_primitives
 from .kinematics import (  # noqa: F401  (re-exported)
     ARM_JOINTS,
@@ -75,3 +76,17 @@ class RobotModel(Kinematics, SurfacePoints, CollisionSpheres):
         self._velocity_limits = np.asarray(chain.get_joint_velocity_limits()[1])
         self._surface_cache: dict = {}  # count -> (points, frames); ("on_base", count) -> mask
         self._tensor_cache: dict[tuple, torch.Tensor] = {}
+
+    # ------------------------------------------------------------------ footprint
+    def footprint_points(self, spacing: float = 0.02) -> np.ndarray:
+        """(M, 2) base-frame points filling the base body's footprint, ``spacing`` (m) apart (robot/footprint.py)."""
+        key = ("footprint", float(spacing))
+        if key not in self._surface_cache:
+            with self._lock:
+                self._surface_cache[key] = footprint_points(*footprint_box(self.primitives), spacing)
+        return self._surface_cache[key]
+
+    def footprint_on_floor(self, q: torch.Tensor, spacing: float = 0.02) -> torch.Tensor:
+        """Floor points (..., M, 2) of the base footprint at configurations q (..., 10)."""
+        local = self._const(f"footprint_{spacing}", lambda: self.footprint_points(spacing), q)
+        return place_footprint(q[..., :3], local)

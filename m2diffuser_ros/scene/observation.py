@@ -18,6 +18,7 @@ import torch
 from ..config import load_config
 from ..resources import config_dir
 from .crop import CropConfig, crop_to_base
+from .floor import FloorConfig, FloorMap
 from .labels import (
     LABEL_OBJECT,
     NUM_SEGMENTS,
@@ -40,11 +41,12 @@ class SceneConfig:
     crop: CropConfig = field(default_factory=CropConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     sdf: SDFConfig = field(default_factory=SDFConfig)
+    floor: FloorConfig = field(default_factory=FloorConfig)
     label_field: str = "label"
     max_tilt_deg: float = 5.0
 
     def __post_init__(self):
-        for name, cls in (("crop", CropConfig), ("sampling", SamplingConfig), ("sdf", SDFConfig)):
+        for name, cls in (("crop", CropConfig), ("sampling", SamplingConfig), ("sdf", SDFConfig), ("floor", FloorConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"SceneConfig.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         if not self.label_field:
@@ -88,6 +90,7 @@ class SceneObservation:
     sdf: SceneSDF of the task's obstacle labels over the crop box. base_pose: world <- base.
     contact_sdf: grasping only, the obstacles without the target object in a box around it (see
     ``SDFConfig.contact_padding``; ``contact_field()`` patches it into ``sdf``), else None.
+    floor: FloorMap of the same obstacles up to the arm mount, projected onto the floor (None: not built).
     """
 
     points: np.ndarray
@@ -105,6 +108,7 @@ class SceneObservation:
     n_input_points: int
     timings_ms: dict[str, float] = field(default_factory=dict)
     contact_sdf: SceneSDF | None = None
+    floor: FloorMap | None = None
 
     def contact_field(self) -> PatchedSDF | None:
         """The field for the waypoint allowed to touch the target (``query`` like a SceneSDF), or None."""
@@ -155,6 +159,10 @@ def build_observation(points_world: np.ndarray, labels: np.ndarray | None, pose:
     obstacles = np.compress(np.isin(cropped.labels, obstacle_labels), cropped.points, axis=0)
     sdf = SceneSDF.from_points(obstacles, config.sdf, box=config.crop)
     timings["sdf_ms"] = sdf.build_ms
+    floor = None
+    if config.floor.enabled:
+        floor = FloorMap.from_points(obstacles, config.crop.lower, config.crop.upper, config.floor)
+        timings["floor_ms"] = floor.build_ms
     contact_sdf = None
     if task_segment == SEGMENT_OBJECT:
         contact_sdf = _contact_sdf(cropped.points, cropped.labels, obstacle_labels, config)
@@ -164,7 +172,7 @@ def build_observation(points_world: np.ndarray, labels: np.ndarray | None, pose:
                             world_frame_id=pose.frame_id, base_frame_id=pose.child_frame_id,
                             stamp_ns=pose.stamp_ns if stamp_ns is None else int(stamp_ns), crop_box=config.crop,
                             obstacle_labels=obstacle_labels, n_input_points=cropped.n_input, timings_ms=timings,
-                            contact_sdf=contact_sdf)
+                            contact_sdf=contact_sdf, floor=floor)
 
 
 def _contact_sdf(points: np.ndarray, labels: np.ndarray, obstacle_labels: tuple[int, ...],
