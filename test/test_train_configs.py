@@ -53,3 +53,23 @@ def test_base_files_merge_section_by_section_and_cycles_are_refused(tmp_path):
     (tmp_path / "a.yaml").write_text("base: b.yaml\n")
     with pytest.raises(ValueError, match="cycle"):
         load_run_config(tmp_path / "b.yaml")
+
+
+def test_the_long_run_continues_the_shipped_state_to_70_epochs():
+    import types
+
+    from m2diffuser_ros.train.trainer import Trainer
+
+    cpu = load_run_config(config_dir() / "train_cpu.yaml")
+    long = load_run_config(config_dir() / "train_cpu_long.yaml")
+    assert (long.model_config, long.data, long.train.state_dir) == (cpu.model_config, cpu.data, cpu.train.state_dir)
+    assert (long.train.batch_size, long.train.noise_draws, long.train.seed) == (cpu.train.batch_size, cpu.train.noise_draws, cpu.train.seed)
+    train_samples = 27_558  # 29,008 less the 5 % held out
+    assert long.train.max_steps * long.train.batch_size / train_samples >= 70
+    # resumed from the 12,000-step state (no Adam moments: warmup_from = 12,000), past train_cpu.yaml's decay:
+    # the new config's schedule alone, after the warm-up
+    resumed = types.SimpleNamespace(tc=long.train, warmup_from=12_000)
+    lr = [Trainer.learning_rate(resumed, s) for s in (12_001, 12_100, 12_200, 50_000, 100_000, 121_000)]
+    assert lr[0] == 3e-4 / 200 and lr[1] == 3e-4 / 2 and lr[2] == lr[3] == lr[4] == 3e-4
+    assert abs(lr[5] - 3e-5) < 1e-12
+    assert Trainer.learning_rate(resumed, 110_500) < 3e-4

@@ -13,6 +13,7 @@ BENCHMARKS = {
     "grasp_energy": "m2diffuser_ros.tools.bench.grasp_energy",
     "physics": "m2diffuser_ros.tools.bench.physics",
     "replay": "m2diffuser_ros.tools.bench.replay",
+    "train_step": "m2diffuser_ros.tools.bench.train_step",
 }
 
 REPLAY = "m2diffuser_ros.tools.demo.replay"  # the default main job: offline replay of the bundled bags

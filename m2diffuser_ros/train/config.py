@@ -66,6 +66,10 @@ class TrainConfig:
     EMA, step, generators; Adam's moments only if the whole stays within ``state_max_mb``) at the first
     checkpoint after every ``state_every_min`` minutes and at the end; a run resumes from whichever of it
     and the local checkpoints is newer, so the same command continues on a new machine.
+    token_cache_steps (0: off, the encoder trains at every step): steps with the scene encoder frozen, on its
+    tokens computed once per training sample (``token_cache.py``), after every ``encoder_train_steps``
+    ordinary steps: the run cycles through encoder_train_steps + token_cache_steps steps, and the cache is
+    recomputed at the first cached step after ordinary ones. One process only.
     """
 
     out_dir: str = "runs/default"
@@ -91,6 +95,8 @@ class TrainConfig:
     state_dir: str = ""
     state_every_min: float = 50.0
     state_max_mb: float = 15.0
+    token_cache_steps: int = 0
+    encoder_train_steps: int = 0
 
     def __post_init__(self):
         for name in ("max_steps", "batch_size", "noise_draws", "log_every", "val_every", "val_batches", "ckpt_every", "keep_checkpoints"):
@@ -112,6 +118,13 @@ class TrainConfig:
         if self.lr_decay_start < 0 or not 0 < self.lr_final <= self.lr or 0 < self.max_steps <= self.lr_decay_start:
             raise ValueError(f"TrainConfig needs 0 <= lr_decay_start < max_steps and 0 < lr_final <= lr, got "
                              f"{self.lr_decay_start}, {self.max_steps}, {self.lr_final}, {self.lr}")
+        for name in ("token_cache_steps", "encoder_train_steps"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"TrainConfig.{name} must be an int >= 0, got {value!r}")
+        if self.encoder_train_steps and not self.token_cache_steps:
+            raise ValueError("TrainConfig.encoder_train_steps needs token_cache_steps > 0 (without the token cache the "
+                             "encoder trains at every step)")
         if not self.state_every_min > 0 or not self.state_max_mb > 0:
             raise ValueError(f"TrainConfig needs state_every_min > 0 and state_max_mb > 0, got "
                              f"{self.state_every_min}, {self.state_max_mb}")

@@ -37,6 +37,7 @@ from .config import RunConfig
 from .data import GroupedDataset, ShardedBatchSampler, build_datasets, dataset_hash
 from .ema import EMA
 from .state import TrainState, has_state, load_state, read_step, save_state, tensor_bytes
+from .token_cache import TokenCache, cached_loss
 
 
 class DataChangedError(ValueError):
@@ -144,6 +145,8 @@ class Trainer:
         if tc.torch_threads:
             torch.set_num_threads(tc.torch_threads)
         self.distributed = self.world > 1
+        if self.distributed and tc.token_cache_steps:
+            raise ValueError("train.token_cache_steps is for one process: set it to 0 for a DDP run")
         if self.distributed and not dist.is_initialized():
             dist.init_process_group("nccl" if use_cuda else "gloo")
         self.out_dir = Path(tc.out_dir)
@@ -168,11 +171,10 @@ class Trainer:
         self.net = self.model
         if self.distributed:
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=[local_rank] if use_cuda else None)
-        sampler = ShardedBatchSampler(len(self.train_ds), tc.batch_size, self.rank, self.world, tc.seed,
-                                      start_step=self.step_count)
-        workers = cfg.data.num_workers
-        self.loader = DataLoader(self.train_ds, batch_sampler=sampler, num_workers=workers, pin_memory=use_cuda,
-                                 persistent_workers=workers > 0)
+        self.loader = self.make_loader(self.step_count)
+        self.token_cache = TokenCache(self.train_ds, 2 * tc.batch_size, self.device) if tc.token_cache_steps else None
+        self._batches: Any = None  # the cycle's current source: loader batches (ordinary steps) ...
+        self._indices: Any = None  # ... or index batches (cached steps)
         # a fixed random order, so that the first val_batches batches mix every task (the dataset lists them in blocks)
         order = torch.randperm(len(self.val_ds), generator=torch.Generator().manual_seed(tc.seed + 1)).tolist()
         self.val_loader = DataLoader(Subset(self.val_ds, order), batch_size=tc.batch_size, shuffle=False, num_workers=0)
@@ -188,6 +190,16 @@ class Trainer:
         self.t_start = time.perf_counter()
         self.cpu_start = time.process_time()
         self.last_state_write = self.t_start
+
+    def make_loader(self, start_step: int) -> DataLoader:
+        """The training batches from optimisation step ``start_step`` on (the order is a function of the step)."""
+        workers = self.cfg.data.num_workers
+        return DataLoader(self.train_ds, batch_sampler=self.make_sampler(start_step), num_workers=workers,
+                          pin_memory=self.device.type == "cuda", persistent_workers=workers > 0)
+
+    def make_sampler(self, start_step: int) -> ShardedBatchSampler:
+        tc = self.tc
+        return ShardedBatchSampler(len(self.train_ds), tc.batch_size, self.rank, self.world, tc.seed, start_step=start_step)
 
     # ------------------------------------------------------------------ resume
     def resume_source(self) -> Path | None:
@@ -243,10 +255,43 @@ class Trainer:
 
     def step(self, batch: dict[str, Any]) -> dict[str, float]:
         """One optimisation step on ``batch``; returns its loss and gradient norm."""
-        tc = self.tc
         batch = _to(batch, self.device)
         self.net.train()
-        loss = self.net(batch, self.gen, tc.noise_draws)
+        return self.apply(self.net(batch, self.gen, self.tc.noise_draws))
+
+    def cached_step(self, indices: list[int]) -> dict[str, float]:
+        """One optimisation step on the samples ``indices`` from the token cache (the scene encoder frozen)."""
+        tokens, centres, trajectory = self.token_cache.batch(indices)
+        self.model.train()
+        return self.apply(cached_loss(self.model, tokens, centres, trajectory, self.gen, self.tc.noise_draws))
+
+    def encoder_frozen_at(self, step_count: int) -> bool:
+        """Whether the step after ``step_count`` completed ones is a cached one (``train.token_cache_steps``)."""
+        tc = self.tc
+        return bool(tc.token_cache_steps) and step_count % (tc.encoder_train_steps + tc.token_cache_steps) >= tc.encoder_train_steps
+
+    def cycle_step(self) -> dict[str, float]:
+        """The next step of the token-cache cycle: an ordinary one or a cached one (refreshing the cache first
+        when ordinary steps changed the encoder); the data order is the same as the ordinary loop's."""
+        step = self.step_count
+        if not self.encoder_frozen_at(step):
+            if self._batches is None:
+                self._batches, self._indices = iter(self.make_loader(step)), None
+            self.token_cache.mark_stale()
+            return self.step(next(self._batches))
+        if self.token_cache.stale:
+            start = time.perf_counter()
+            self.token_cache.refresh(self.model)
+            if self.is_main:
+                print(f"token cache of {len(self.token_cache)} samples computed at step {step} in "
+                      f"{time.perf_counter() - start:.1f} s", flush=True)
+        if self._indices is None:
+            self._indices, self._batches = iter(self.make_sampler(step)), None
+        return self.cached_step(next(self._indices))
+
+    def apply(self, loss: torch.Tensor) -> dict[str, float]:
+        """Backward of ``loss``, clipping, the learning rate of the step, Adam, the EMA; returns loss and grad norm."""
+        tc = self.tc
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         grad_norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip)
@@ -340,9 +385,9 @@ class Trainer:
         window_loss, window_n, window_t = 0.0, 0, time.perf_counter()
         stopped = False
         with _Stop() as stop:
-            batches = iter(self.loader)
+            batches = iter(self.loader) if self.token_cache is None else None
             while self.step_count < tc.max_steps:
-                out = self.step(next(batches))
+                out = self.step(next(batches)) if batches is not None else self.cycle_step()
                 step = self.step_count
                 window_loss += out["loss"]
                 window_n += 1

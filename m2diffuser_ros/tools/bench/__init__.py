@@ -38,6 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0, help="length of the timed parts (node: the follower)")
     parser.add_argument("--checkpoint", default=None,
                         help="diffusion checkpoint folder (sampler, plan; default: the shipped models/m2diffuser_cpu)")
+    parser.add_argument("--config", default=None, help="run config YAML (train_step; default: config/train_cpu.yaml)")
     args = parser.parse_args(argv)
     if args.threads:
         import torch
