@@ -49,6 +49,7 @@ polish:                 # trajectory optimisation after sampling (planner/polish
   descent_waypoints: 6  # place: the TCP of the 6 waypoints before the last on the vertical line above the final pose
   descent_distance: 0.1  # m above at the first of them (set one, 17 tasks: success 53 -> 71 %, collisions 41 -> 18 %)
   descent_last_gap: 0.04  # m above at the waypoint before the last (the scan SDF's 4 cm voxels read ~2 cm short there)
+  descent_short_distance: 0.06  # m: the descent from this height where only it keeps the held object clear (a shelf's compartment)
   reparametrize: true   # resample uniformly in the step-limit norm (fixes step-limit violations exactly)
 validity:
   surface_points: 1024

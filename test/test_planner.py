@@ -54,7 +54,8 @@ def planner():
     cfg = PlannerConfig(num_candidates=4)
     cfg = replace(cfg, guidance=replace(cfg.guidance, refine_steps=1, inner_steps=1),
                   polish=replace(cfg.polish, end_iterations=10, trajectory_iterations=2),
-                  validity=replace(cfg.validity, surface_points=256), langevin=replace(cfg.langevin, steps=5))
+                  validity=replace(cfg.validity, surface_points=256), langevin=replace(cfg.langevin, steps=5),
+                  fallback=replace(cfg.fallback, repair=False, rrt=False))  # plan B: test_planner_planb.py
     return MotionPlanner(tiny_model(), config=cfg)
 
 

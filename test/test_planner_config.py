@@ -9,13 +9,15 @@ def test_planner_yaml_matches_dataclass_defaults():
     assert load_config(PlannerConfig, config_dir() / "planner.yaml") == PlannerConfig()
 
 
-def test_the_paper_preset_is_the_default_with_ddpm_and_no_polish():
+def test_the_paper_preset_is_the_default_with_ddpm_and_no_polish_route_or_plan_b():
     from dataclasses import replace
 
     paper = load_config(PlannerConfig, config_dir() / "planner_paper.yaml")
     default = PlannerConfig()
     assert paper.denoising_steps == 0 and not paper.polish.enabled
-    assert paper == replace(default, denoising_steps=0, polish=replace(default.polish, enabled=False))
+    assert paper == replace(default, denoising_steps=0, polish=replace(default.polish, enabled=False),
+                            route=replace(default.route, enabled=False),
+                            fallback=replace(default.fallback, repair=False, rrt=False))
 
 
 def test_the_raw_eval_methods_run_the_paper_sampler_whatever_the_default(tmp_path):
@@ -31,3 +33,5 @@ def test_the_raw_eval_methods_run_the_paper_sampler_whatever_the_default(tmp_pat
     assert configs["guided"].denoising_steps == PlannerConfig().denoising_steps and configs["guided"].polish.enabled
     for name in ("guided-raw", "unguided-raw"):
         assert configs[name].denoising_steps == 0 and not configs[name].polish.enabled, name
+        assert not configs[name].route.enabled and not configs[name].fallback.repair and not configs[name].fallback.rrt
+    assert configs["guided"].route.enabled and configs["guided"].fallback.repair and configs["guided"].fallback.rrt

@@ -60,7 +60,7 @@ def test_observation_contents(grasp):
     # the task points are the object: about 10 cm around its base-frame centre
     object_base = DEMO_POSE.world_to_base(np.array([[2.25, 1.05, 0.85]]))[0]
     assert np.abs(obs.model_points[4096:] - object_base).max() < 0.11
-    assert set(obs.timings_ms) == {"crop_ms", "sample_ms", "sdf_ms", "contact_sdf_ms"}
+    assert set(obs.timings_ms) == {"crop_ms", "sample_ms", "sdf_ms", "floor_ms", "contact_sdf_ms"}
     assert "task segment 1 (object)" in obs.summary()
 
 

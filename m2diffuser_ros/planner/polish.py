@@ -37,7 +37,7 @@ from ..costs import chomp_hinge, chomp_hinge_derivative, pose_distance_sq, with_
 from ..guidance.config import GuidanceConfig
 from ..guidance.objective import weighted_total
 from ..guidance.state import TrajectoryKinematics
-from ..guidance.terms import scene_distance_with_gradient
+from ..guidance.terms import held_object_distance, scene_distance_with_gradient
 from ..robot import RobotModel
 from ..robot.model import TCP_FRAME
 from ..tasks import GoalTask, GraspTask, PlaceTask
@@ -64,7 +64,9 @@ class PolishConfig:
     last put on the vertical line above the final TCP pose, ``descent_distance`` (m) above at the first of
     them, so the held object comes down onto its support (0: off). descent_last_gap (m): how far above the
     final pose the waypoint before the last lies (the held object clears its support by more than the scan
-    SDF's error until the last waypoint).
+    SDF's error until the last waypoint). descent_short_distance (m): the descent from this lower height
+    instead, for the candidates whose held object does not clear the scene by the collision's ``held_margin``
+    on the full descent and does on this one (a shelf's compartment has no room above the object; 0: off).
     reparametrize: resample each path up to the approach / descent line uniformly in the step-limit norm."""
 
     enabled: bool = True
@@ -84,6 +86,7 @@ class PolishConfig:
     descent_waypoints: int = 6
     descent_distance: float = 0.1
     descent_last_gap: float = 0.04
+    descent_short_distance: float = 0.06
     reparametrize: bool = True
 
     def __post_init__(self):
@@ -91,9 +94,12 @@ class PolishConfig:
                   self.approach_waypoints, self.approach_iterations, self.trajectory_surface_points,
                   self.descent_waypoints)
         if min(counts) < 0 or self.end_surface_points < 1 or self.approach_distance <= 0 \
-                or self.descent_distance <= 0 or not 0 < self.descent_last_gap <= self.descent_distance:
+                or self.descent_distance <= 0 or not 0 < self.descent_last_gap <= self.descent_distance \
+                or not (self.descent_short_distance == 0
+                        or self.descent_last_gap <= self.descent_short_distance <= self.descent_distance):
             raise ValueError(f"polish iterations and approach waypoints must be >= 0, end_surface_points >= 1 and "
                              f"approach_distance and descent_distance > 0, 0 < descent_last_gap <= descent_distance, "
+                             f"descent_short_distance 0 or between descent_last_gap and descent_distance, "
                              f"got {self}")
         if min(self.end_learning_rate, self.end_final_learning_rate) <= 0 or self.trajectory_learning_rate <= 0 \
                 or min(self.rotation_weight, self.upright_weight) < 0:
@@ -199,6 +205,31 @@ def approach_line(robot: RobotModel, q: torch.Tensor, waypoints: int, distance: 
     out = q.clone()
     out[:, horizon - 1 - waypoints:horizon - 1] = moved.reshape(batch, waypoints, dof)
     return out
+
+
+def descent(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q: torch.Tensor, observation,
+            task: PlaceTask) -> torch.Tensor:
+    """q (B, H, 10) with the placement's descent line (``approach_line``, vertical) from descent_distance, or
+    per candidate from descent_short_distance where only that one keeps the held object ``held_margin`` clear
+    of the scene on the line's waypoints (the last, where it rests, excepted)."""
+    full = approach_line(robot, q, config.descent_waypoints, config.descent_distance, config.approach_iterations,
+                         vertical=True, nearest=config.descent_last_gap)
+    collision = guidance.collision
+    if not config.descent_short_distance or config.descent_short_distance == config.descent_distance \
+            or not collision.held_points:
+        return full
+    short = approach_line(robot, q, config.descent_waypoints, config.descent_short_distance, config.approach_iterations,
+                          vertical=True, nearest=config.descent_last_gap)
+    line = slice(q.shape[1] - 1 - min(config.descent_waypoints, q.shape[1] - 2), q.shape[1] - 1)
+
+    def clearance(path: torch.Tensor) -> torch.Tensor:  # (B,) the held object's clearance along the line
+        with torch.no_grad():
+            tcp = robot.tcp_pose(path[:, line])
+            return held_object_distance(observation.sdf, tcp, task, collision.held_points,
+                                        collision.floor_height).flatten(1).min(-1).values
+
+    use_short = (clearance(full) < collision.held_margin) & (clearance(short) >= collision.held_margin)
+    return torch.where(use_short[:, None, None], short, full)
 
 
 def nearest_grasp_pose(tcp: torch.Tensor, grasp_poses, rotation_weight: float) -> torch.Tensor:
@@ -317,8 +348,7 @@ def polish(robot: RobotModel, guidance: GuidanceConfig, config: PolishConfig, q:
         q = approach_line(robot, q, config.approach_waypoints, config.approach_distance, config.approach_iterations)
         on_line = config.approach_waypoints
     elif isinstance(task, PlaceTask) and config.descent_waypoints:
-        q = approach_line(robot, q, config.descent_waypoints, config.descent_distance, config.approach_iterations,
-                          vertical=True, nearest=config.descent_last_gap)
+        q = descent(robot, guidance, config, q, observation, task)
         on_line = config.descent_waypoints
     step_limits = robot.step_limits(q.dtype, q.device)
     if config.reparametrize:

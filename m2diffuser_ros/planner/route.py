@@ -73,7 +73,7 @@ def seed_along_route(robot: RobotModel, trajs: torch.Tensor, observation, config
         return trajs, [], ""
     floor = getattr(observation, "floor", None)
     if floor is None:
-        return trajs, [], "no floor map: no route"
+        return trajs, [], ""
     with torch.no_grad():
         clearance = footprint_distance(floor, robot, trajs, spacing).amin((-1, -2)).cpu().numpy()  # (B,)
     order = [int(b) for b in np.argsort(clearance) if clearance[b] < config.min_clearance][:config.seeded]
