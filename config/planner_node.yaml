@@ -30,12 +30,21 @@ planner_node:
       max_age_s: 1.0
       fallback: last_plan               # last_plan | home
     target_boxes:                       # a detector's boxes (visualization_msgs/Marker CUBE) instead of scan labels
-      grasp_topic: ~/target_box
-      place_topic: ~/place_box
+      grasp_topic: ~/target_box         # the object standing in the box, segmented from the scan
+      place_topic: ~/place_box          # the support's surface in the box, not what stands on it
       margin_m: 0.01
-      max_grasp_side_m: 0.12
-      support_clearance_m: 0.01        # grasp boxes: the support's surface is not the object
+      support_clearance_m: 0.01         # grasp boxes: the support's surface is not the object
       max_age_s: 0.0                    # 0: any age
+      segmentation:                     # m2diffuser_ros.scene.segment.BoxSegmentConfig
+        ring_m: 0.05                    # the ring around the box that helps find the support
+        layer_m: 0.008                  # half the thickness of a horizontal layer of points
+        cell_m: 0.025                   # grid cell of the layers' coverage and the clusters' sizes
+        min_layer_cells: 6              # a support covers at least this many cells ...
+        layer_fraction: 0.5             # ... and this fraction of the widest layer's
+        cluster_distance_m: 0.02        # closer points form one cluster
+        min_cluster_points: 10          # smaller clusters are noise
+        merge_overlap: 0.3              # clusters over the object's footprint (a handle, a lid) are part of it
+        second_object_ratio: 0.3        # a cluster wholly in the box, this big against the object: two objects
     output:
       trajectory_topic: ~/trajectory    # whole body, transient local
       arm_topic: /arm_controller/joint_trajectory

@@ -92,12 +92,10 @@ def test_an_unlabelled_scan_and_a_target_box_give_a_published_grasp_plan(graph, 
     unknown = object_box(frame="camera_link")
     response = call_with(unknown)
     assert not response.success and "cannot resolve" in response.message and "camera_link" in response.message
-    huge = object_box(margin=0.3)
-    response = call_with(huge)
-    assert not response.success and "too big to grasp" in response.message, response.message
-
-    response = call_with(object_box())
+    # a loose box (5 cm around the object): the object is segmented from the table it stands on
+    response = call_with(object_box(margin=0.05))
     assert response.success and "target from ~/target_box: " in response.message, response.message
+    assert "are the object (support at z = 0.750 m)" in response.message, response.message
     base, arm = base_inbox.wait(1, 10.0, "the base part"), arm_inbox.wait(1, 10.0, "the arm part")
     start = stamp_to_ns(base.header.stamp)
     assert start > 0 and stamp_to_ns(arm.header.stamp) == start, "arm and base start together, at a stamp ahead"

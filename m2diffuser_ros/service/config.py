@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from ..robot.timing import TimingConfig
 from ..service.parameters import param
-from .targets import GraspTargetConfig
+from .targets import BoxSegmentConfig, GraspTargetConfig
 
 RELIABILITIES = ("best_effort", "reliable")
 COMMAND_TYPES = ("twist", "twist_stamped")
@@ -89,20 +89,20 @@ class ArmStateInput:
 class TargetBoxInputs:
     """Targets given as boxes (visualization_msgs/Marker CUBE, e.g. a detector's), for scans without labels."""
 
-    grasp_topic: str = param("~/target_box", "the grasp target's box: scan points inside it are the object (label 1)")
-    place_topic: str = param("~/place_box", "the placement area's box: scan points inside it are the area (label 2)")
+    grasp_topic: str = param("~/target_box", "the grasp target's box: the object standing in it (label 1), segmented "
+                                             "from the scan")
+    place_topic: str = param("~/place_box", "the placement area's box: the support's surface inside it (label 2)")
     margin_m: float = param(0.01, "the boxes grow by this much on every side before taking points (m)")
-    max_grasp_side_m: float = param(0.12, "a target box whose narrowest horizontal side is longer than this (m) is "
-                                           "refused as too big to grasp")
     support_clearance_m: float = param(0.01, "grasp target: points less than this above the surface the box stands "
-                                             "on (found in the scan around it) are that surface, not the object (m)")
+                                             "on are that surface, not the object (m)")
     max_age_s: float = param(0.0, "boxes whose header stamp is older than this (s) are ignored; 0: any age")
+    segmentation: BoxSegmentConfig = field(default_factory=BoxSegmentConfig)
 
     def __post_init__(self):
         _check_topic("target_boxes", "grasp_topic", self.grasp_topic)
         _check_topic("target_boxes", "place_topic", self.place_topic)
-        if min(self.margin_m, self.support_clearance_m, self.max_age_s) < 0 or not self.max_grasp_side_m > 0:
-            raise ValueError(f"target_boxes needs margin_m >= 0, max_grasp_side_m > 0, max_age_s >= 0, got {self}")
+        if min(self.margin_m, self.support_clearance_m, self.max_age_s) < 0:
+            raise ValueError(f"target_boxes needs margin_m, support_clearance_m, max_age_s >= 0, got {self}")
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from .targets import (
     HeldObject,
     TargetError,
     box_from_marker,
-    check_grasp_box,
+    describe_segment,
     goal_in_base,
     grasp_candidates,
     held_object,
@@ -140,8 +140,6 @@ class RequestSession:
         cfg = self.config
         try:
             box = box_from_marker(msg, pose, cfg.world_frame, cfg.base_frame)
-            if kind == "grasp":
-                check_grasp_box(box, cfg.target_boxes.max_grasp_side_m)
         except TargetError as exc:
             topic = cfg.target_boxes.grasp_topic if kind == "grasp" else cfg.target_boxes.place_topic
             raise PlanRefused(f"bad target box on {topic}: {exc}") from exc
@@ -177,14 +175,14 @@ class RequestSession:
         notes = ()
         if box is not None:
             topic = cfg.target_boxes.grasp_topic if kind == "grasp" else cfg.target_boxes.place_topic
-            clearance = cfg.target_boxes.support_clearance_m if kind == "grasp" else 0.0
+            boxes = cfg.target_boxes
             try:
-                labels, count = label_box(cloud.points, cloud.labels, box, BOX_LABELS[kind], cfg.target_boxes.margin_m,
-                                          clearance)
+                labels, segment = label_box(cloud.points, cloud.labels, box, BOX_LABELS[kind], boxes.margin_m,
+                                            boxes.support_clearance_m, boxes.segmentation)
             except TargetError as exc:
                 raise PlanRefused(f"bad target box on {topic}: {exc}") from exc
             replaced = "; the box replaces the scan's labels" if cloud.labels is not None else ""
-            notes = (f"target from {topic}: {count} scan points in the box{replaced}",)
+            notes = (f"target from {topic}: {describe_segment(segment, BOX_LABELS[kind])}{replaced}",)
             cloud = dataclasses.replace(cloud, labels=labels)
         try:
             return build_observation_from_cloud(cloud, pose, SEGMENTS[kind], self.scene_config, cfg.sampling_seed,
@@ -211,8 +209,9 @@ class RequestSession:
                         boxes: BoxInput | None = None) -> Prepared:
         """Check the inputs and build the observation and the task of a request (PlanRefused if unusable).
 
-        A grasp or place request with a target box (``boxes``) takes its target from the scan points in the
-        box, whatever the scan's labels say (a cloud with no label field at all works too)."""
+        A grasp or place request with a target box (``boxes``) takes its target from what the box holds, the
+        object standing in it or the support's surface in it, segmented from the scan, whatever the scan's
+        labels say (a cloud with no label field at all works too)."""
         start = time.perf_counter()
         cfg = self.config
         if kind == "place" and self.held is None:
@@ -230,7 +229,7 @@ class RequestSession:
             n = self.scene_config.sampling.num_task_points
             task_points = self.robot.gripper_points_at_pose(torch.as_tensor(goal_base), n).numpy().astype(np.float32)
         box = self.target_box(kind, boxes, pose)
-        box_key = None if box is None else (box.pose.tobytes(), box.size.tobytes(), cfg.target_boxes.margin_m)
+        box_key = None if box is None else (box.pose.tobytes(), box.size.tobytes(), cfg.target_boxes)
         key = (*observation_key(cloud_msg, pose, SEGMENTS[kind], task_points, cfg.sampling_seed), box_key)
         (observation, notes), cached = self.observations.get_or_build(
             key, lambda: self.build_observation(kind, cloud_msg, pose, task_points, box))

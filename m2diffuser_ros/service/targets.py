@@ -1,9 +1,11 @@
 """Task targets from what the node sees: grasp candidates and placement areas from the labelled
-scan, the in-hand transform of a grasped object, goal poses from PoseStamped-shaped messages.
+scan, targets from a detector's boxes, the in-hand transform of a grasped object, goal poses from
+PoseStamped-shaped messages.
 
-Pure numpy (no rclpy): the grasp candidates themselves live in ``grasping/candidates.py`` (re-exported
-here); the node calls these with base-frame points of a SceneObservation. Any
-failure is a TargetError whose message is the one-line reason the service returns.
+Pure numpy (no rclpy): the grasp candidates live in ``grasping/candidates.py`` and the segmentation of
+a box in ``scene/segment.py`` (both re-exported here); the node calls these with base-frame points of a
+SceneObservation, or the scan's world points for a box. Any failure is a TargetError whose message is
+the one-line reason the service returns.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from ..grasping.candidates import (  # noqa: F401  (re-exported: the node and te
     grasp_candidates,
 )
 from ..robot.geometry import planar_matrix  # noqa: F401  (re-exported)
+from ..scene.labels import LABEL_PLACEMENT
+from ..scene.segment import Box, BoxError, BoxSegmentConfig, Segment, segment_object, segment_support
 from ..tasks import TargetBox
 
 
@@ -122,37 +126,6 @@ MARKER_CUBE = 1  # visualization_msgs/Marker.CUBE
 MARKER_DELETE = 2  # Marker.DELETE: forget the box
 
 
-@dataclass(frozen=True)
-class Box:
-    """An oriented box in the world frame: world <- box pose (4, 4) and its full size (3,) (m)."""
-
-    pose: np.ndarray
-    size: np.ndarray
-
-    def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """(N,) bool: world points (N, 3) inside the box grown by ``margin`` on every side."""
-        local = (np.asarray(points, np.float64) - self.pose[:3, 3]) @ self.pose[:3, :3]
-        half = self.size / 2.0 + margin
-        return (np.abs(local[:, 0]) <= half[0]) & (np.abs(local[:, 1]) <= half[1]) & (np.abs(local[:, 2]) <= half[2])
-
-    def horizontal_sides(self) -> tuple[float, float]:
-        """The box's footprint sides (m), narrowest first: its x and y sizes projected on the floor, or
-        the sides of whichever two axes lie most horizontal when the box is tilted."""
-        up = np.abs(self.pose[2, :3])  # |z component| of each box axis
-        axes = np.argsort(up)[:2]
-        return tuple(sorted(float(self.size[a]) for a in axes))
-
-    def grown(self, margin_xy: float, margin_z: float = 0.0) -> Box:
-        """The box grown by ``margin_xy`` on its most horizontal sides and ``margin_z`` on its vertical ones."""
-        up = np.abs(self.pose[2, :3])
-        grow = np.where(np.arange(3) == int(np.argmax(up)), margin_z, margin_xy)
-        return Box(self.pose, self.size + 2 * grow)
-
-    def describe(self) -> str:
-        c = self.pose[:3, 3]
-        return f"centre ({c[0]:.2f}, {c[1]:.2f}, {c[2]:.2f}) m, size {' x '.join(f'{s:.2f}' for s in self.size)} m"
-
-
 def box_from_marker(msg, base_pose, world_frame: str, base_frame: str) -> Box:
     """A visualization_msgs/Marker CUBE (pose, scale, header.frame_id) as a world-frame Box.
 
@@ -174,42 +147,32 @@ def box_from_marker(msg, base_pose, world_frame: str, base_frame: str) -> Box:
     return Box(T, size)
 
 
-def check_grasp_box(box: Box, max_side_m: float) -> None:
-    """A grasp target box the gripper cannot close around is refused (TargetError with its sides)."""
-    narrow, wide = box.horizontal_sides()
-    if narrow > max_side_m:
-        raise TargetError(f"the target box is too big to grasp: its narrowest side is {narrow:.3f} m (the other "
-                          f"{wide:.3f} m), more than target_boxes.max_grasp_side_m = {max_side_m:.3f} m")
-
-
-def support_height(points: np.ndarray, box: Box, margin: float, ring: float = 0.05, min_points: int = 20) -> float | None:
-    """The height of the surface a boxed object stands on: the median height of the scan points in a ring
-    ``ring`` wide around the box's footprint, when they lie in a plane (interquartile range under 2 cm);
-    None when there is no such surface (an object on a wall, in the air)."""
-    near = box.grown(margin + ring, margin).contains(points) & ~box.grown(margin, margin).contains(points)
-    z = np.asarray(points)[near, 2]
-    if len(z) < min_points:
-        return None
-    q1, median, q3 = np.percentile(z, [25, 50, 75])
-    return float(median) if q3 - q1 < 0.02 else None
-
-
 def label_box(points: np.ndarray, labels: np.ndarray | None, box: Box, label: int, margin: float,
-              support_clearance: float = 0.0) -> tuple[np.ndarray, int]:
-    """Labels (N,) with ``label`` on the points inside ``box`` (+ ``margin``) and nowhere else: the box
-    replaces whatever the scan said of that label (a cloud without labels starts as all scene).
-    ``support_clearance``: points less than this above the box's bottom stay scene (a detector's box of an
-    object stands on its support, whose surface would otherwise join the object).
-    Returns (labels, how many points the box took); TargetError if it holds none."""
+              clearance: float = 0.01, config: BoxSegmentConfig | None = None) -> tuple[np.ndarray, Segment]:
+    """Labels (N,) with ``label`` on the target the box holds and nowhere else: for an object (label 1) the
+    object standing in the box (``segment_object``: the support, neighbours reaching in and noise stay
+    scene), for a placement area (label 2) the support's surface in the box (``segment_support``: what stands
+    on it stays scene). The box replaces whatever the scan said of that label (a cloud without labels starts
+    as all scene). Returns (labels, the Segment); TargetError naming the problem (an empty box, nothing above
+    the support, two objects, no surface to place on)."""
     out = np.zeros(len(points), np.int64) if labels is None else np.asarray(labels, np.int64).copy()
     out[out == label] = 0
-    inside = box.contains(points, margin)
-    if support_clearance > 0:
-        support = support_height(points, box, margin)
-        if support is not None:
-            inside &= np.asarray(points)[:, 2] >= support + support_clearance
-    count = int(np.count_nonzero(inside))
-    if count == 0:
-        raise TargetError(f"the box holds no scan point ({box.describe()}, margin {margin:.3f} m)")
-    out[inside] = label
-    return out, count
+    try:
+        if label == LABEL_PLACEMENT:
+            segment = segment_support(points, box, margin, config)
+        else:
+            segment = segment_object(points, box, margin, clearance, config)
+    except BoxError as exc:
+        raise TargetError(str(exc)) from exc
+    out[segment.indices] = label
+    return out, segment
+
+
+def describe_segment(segment: Segment, label: int) -> str:
+    """What the box gave, for the response: how many of its points are the target, and what stayed scene."""
+    n = len(segment.indices)
+    if label == LABEL_PLACEMENT:
+        return (f"{n} of {segment.in_box} scan points in the box are the surface at z = {segment.support.height:.3f} m, "
+                f"{segment.in_box - n} above it stay scene")
+    left = f", {segment.clusters_left} other cluster(s) stay scene" if segment.clusters_left else ""
+    return f"{n} of {segment.in_box} scan points in the box are the object ({segment.describe_support()}{left})"
