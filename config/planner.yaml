@@ -79,11 +79,12 @@ fallback:               # plan B when no sampled candidate is valid (planner/fal
   repair_surface_points: 256
   rrt: true             # then OMPL RRTConnect in the scan from q0 to the best candidates' ends (the grasp's approach / the descent kept)
   goals: 3              # end configurations tried
-  time_limit_s: 1.0     # RRTConnect per goal
+  time_limit_s: 10.0    # RRTConnect per goal, at most (wall clock; a safety net: max_states binds first)
+  max_states: 6000      # and at most this many states checked (about 1.2 s of one core; the plan does not depend on the CPU's load)
   simplify_time_s: 0.3  # OMPL's shortcut of the path found
   range: 1.0            # RRTConnect's largest extension (joint units)
   resolution: 0.03      # largest per-joint change between checked states along an edge
-  budget_s: 4.0         # plan B's whole time; no goal is started once it is spent
+  budget_s: 20.0        # plan B's whole time (wall clock, a safety net); no goal is started once it is spent
 langevin:
   steps: 50
   alpha_start: 0.3

@@ -140,3 +140,26 @@ def test_plan_b_says_why_it_failed_when_the_goal_is_inside_the_wall(robot):
     assert outcome.notes[0].startswith("repair: 0 of 1 valid")
     if available():
         assert any("invalid goal configuration" in n for n in outcome.notes), outcome.notes
+
+
+def test_the_exact_check_sees_scan_points_nearer_than_the_clearance_and_spares_the_grasped_target(robot):
+    from m2diffuser_ros.planner.validity import exact_violation
+    from m2diffuser_ros.tasks import GraspTask
+
+    q = home_configuration(torch.float32)[None].repeat(3, 1)
+    tip = robot.surface_points(q[-1], 1024)[0].double().numpy()  # a point on the robot's surface
+    near = tip + np.array([0.0, 0.0, 0.003])  # one scan point 3 mm from it
+    obs = SimpleNamespace(points=near[None], labels=np.array([0]), obstacle_labels=(0, 1))
+    config = ValidityConfig(surface_points=1024)
+    goal = GoalTask(robot.tcp_pose(q[-1].double()).numpy())
+    violation = exact_violation(robot, q, obs, goal, config)
+    assert violation is not None and violation.constraint == "exact_collision" and violation.waypoint == 0
+    assert "cm from the robot" in violation.message
+    far = SimpleNamespace(points=(tip + np.array([0.0, 0.0, 0.5]))[None], labels=np.array([0]), obstacle_labels=(0, 1))
+    assert exact_violation(robot, q, far, goal, config) is None
+    assert exact_violation(robot, q, obs, goal, replace(config, exact_clearance=None)) is None
+    # a grasp: the target's points may touch the last waypoint, not the ones before it
+    grasp = GraspTask("target", near[None], robot.tcp_pose(q[-1:].double()).numpy())
+    target = SimpleNamespace(points=near[None], labels=np.array([1]), obstacle_labels=(0, 1))
+    assert exact_violation(robot, q[-1:], target, grasp, config) is None
+    assert exact_violation(robot, q, target, grasp, config).waypoint == 0

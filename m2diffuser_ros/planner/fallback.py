@@ -27,7 +27,7 @@ from ..robot import RobotModel
 from ..tasks import GraspTask, PlaceTask
 from .polish import PolishConfig, polish
 from .rrt import RRTConfig, available, path_length_steps, resample_waypoints, rrt_connect
-from .validity import CandidateReport, ValidityConfig, base_clearance, check_candidates
+from .validity import CandidateReport, ValidityConfig, base_clearance, ObstacleTrees, check_candidates, exact_violation
 
 TASK_CONSTRAINTS = ("goal_position", "goal_orientation", "grasp_position", "grasp_orientation", "grasp_fingers",
                     "place_overlap", "place_height", "place_tilt")
@@ -39,9 +39,10 @@ class FallbackConfig:
     cost). repair_iterations: Adam steps over the whole trajectory. repair_surface_points: robot points per
     waypoint for their collision cost. rrt: run OMPL RRTConnect when the repair fails. goals: end
     configurations tried (the best candidates whose end meets the task). time_limit_s: RRTConnect's budget
-    per goal; simplify_time_s: the shortcut's; range, resolution: RRTConnect's extension and edge-check
+    per goal; max_states: its budget in checked states (about 5,000 per second of one core; the result then
+    does not depend on the CPU's load); simplify_time_s: the shortcut's; range, resolution: RRTConnect's extension and edge-check
     spacing (joint units). budget_s: plan B's whole time (the repair included); a goal is not started once
-    it is spent."""
+    it is spent. The two times are safety nets for a loaded CPU: on an idle one, max_states binds first."""
 
     repair: bool = True
     repair_candidates: int = 4
@@ -49,16 +50,17 @@ class FallbackConfig:
     repair_surface_points: int = 256
     rrt: bool = True
     goals: int = 3
-    time_limit_s: float = 1.0
+    time_limit_s: float = 10.0
+    max_states: int = 6000
     simplify_time_s: float = 0.3
     range: float = 1.0
     resolution: float = 0.03
-    budget_s: float = 4.0
+    budget_s: float = 20.0
 
     def __post_init__(self):
         if min(self.repair_candidates, self.repair_iterations, self.goals) < 0 or self.repair_surface_points < 1:
             raise ValueError(f"fallback counts must be >= 0 and repair_surface_points >= 1, got {self}")
-        if not (self.time_limit_s > 0 and self.simplify_time_s >= 0 and self.range > 0 and self.resolution > 0
+        if not (self.time_limit_s > 0 and self.max_states >= 0 and self.simplify_time_s >= 0 and self.range > 0 and self.resolution > 0
                 and self.budget_s > 0):
             raise ValueError(f"fallback times, range and resolution must be > 0, got {self}")
 
@@ -105,6 +107,18 @@ class ScanStateChecker:
         return ok
 
 
+def checked(robot: RobotModel, trajs: torch.Tensor, observation, task, validity: ValidityConfig,
+            trees: ObstacleTrees | None = None) -> list[CandidateReport]:
+    """check_candidates of trajs (K, H, 10), the valid ones also against the scan's points (``exact_violation``)."""
+    reports = check_candidates(robot, trajs, observation, task, validity)
+    trees = trees or ObstacleTrees(observation, task)
+    for b, report in enumerate(reports):
+        violation = exact_violation(robot, trajs[b], observation, task, validity, trees) if report.valid else None
+        if violation is not None:
+            report.violations.append(violation)
+    return reports
+
+
 def _task_met(report: CandidateReport) -> bool:
     return not any(v.constraint in TASK_CONSTRAINTS for v in report.violations)
 
@@ -125,20 +139,20 @@ def tail_length(task, polish_config: PolishConfig) -> int:
 
 
 def repair(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishConfig, config: FallbackConfig,
-           trajs: torch.Tensor, order: list[int], observation, task, validity: ValidityConfig
-           ) -> tuple[torch.Tensor, list[CandidateReport]]:
+           trajs: torch.Tensor, order: list[int], observation, task, validity: ValidityConfig,
+           trees: ObstacleTrees | None = None) -> tuple[torch.Tensor, list[CandidateReport]]:
     """The candidates ``order[:repair_candidates]`` of trajs (B, H, 10) polished again over the whole
     trajectory at ``repair_surface_points``; returns (K, H, 10) and their reports."""
     chosen = torch.as_tensor(order[:config.repair_candidates], device=trajs.device)
     cfg = replace(polish_config, end_iterations=0, trajectory_iterations=config.repair_iterations,
                   trajectory_surface_points=config.repair_surface_points)
     repaired, _ = polish(robot, guidance, cfg, trajs[chosen], observation, task)
-    return repaired, check_candidates(robot, repaired, observation, task, validity)
+    return repaired, checked(robot, repaired, observation, task, validity, trees)
 
 
 def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor, reports: list[CandidateReport],
                  order: list[int], observation, task, validity: ValidityConfig, keep: int, deadline: float,
-                 seed: int) -> tuple[torch.Tensor | None, list[CandidateReport], list[str]]:
+                 seed: int, trees: ObstacleTrees | None = None) -> tuple[torch.Tensor | None, list[CandidateReport], list[str]]:
     """RRTConnect from q0 to waypoint H-1-keep of the best candidates whose end meets the task (at most
     ``goals``), their last ``keep`` waypoints kept; stops at the first valid trajectory or at ``deadline``
     (perf_counter). Returns (trajectories (K, H, 10) or None, their reports, notes)."""
@@ -164,7 +178,8 @@ def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor,
         if keep and not bool(checker(tail[:-1]).all()):
             notes.append(f"goal {b}: its last waypoints are not free")
             continue
-        rrt = RRTConfig(min(config.time_limit_s, left), config.simplify_time_s, config.range, config.resolution)
+        rrt = RRTConfig(min(config.time_limit_s, left), config.simplify_time_s, config.range, config.resolution,
+                        config.max_states)
         result = rrt_connect(limits, q0, tail[0].numpy(), checker, rrt, seed)
         if not result.solved:
             notes.append(f"goal {b}: RRTConnect {result.status.lower()} in {result.planning_s:.2f} s")
@@ -175,7 +190,7 @@ def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor,
         head = resample_waypoints(result.path, join + 1, step_limits)
         traj = np.concatenate([head, tail[1:].numpy()]) if keep else head
         traj_t = torch.as_tensor(traj, dtype=trajs.dtype, device=trajs.device)[None]
-        report = check_candidates(robot, traj_t, observation, task, validity)[0]
+        report = checked(robot, traj_t, observation, task, validity, trees)[0]
         out.append(traj_t[0])
         out_reports.append(report)
         if report.valid:
@@ -187,14 +202,16 @@ def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor,
 
 def plan_b(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishConfig, config: FallbackConfig,
            trajs: torch.Tensor, reports: list[CandidateReport], costs: list[float], observation, task,
-           validity: ValidityConfig, seed: int) -> PlanBOutcome:
-    """Repair, then the RRT fallback, for candidates trajs (B, H, 10) none of which is valid."""
+           validity: ValidityConfig, seed: int, trees: ObstacleTrees | None = None) -> PlanBOutcome:
+    """Repair, then the RRT fallback, for candidates trajs (B, H, 10) none of which is valid; trees: the
+    observation's ObstacleTrees for the exact check (None: built when needed)."""
+    trees = trees or ObstacleTrees(observation, task)
     deadline = time.perf_counter() + config.budget_s
     order = sorted(range(len(reports)), key=lambda b: (_failure_rank(reports[b]), costs[b]))
     found, found_reports, notes = [], [], []
     if config.repair and config.repair_candidates:
         repaired, repaired_reports = repair(robot, guidance, polish_config, config, trajs, order, observation, task,
-                                            validity)
+                                            validity, trees)
         found.append(repaired)
         found_reports += repaired_reports
         valid = sum(r.valid for r in repaired_reports)
@@ -208,7 +225,7 @@ def plan_b(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishCon
         pool_costs = [0.0] * (len(pool_reports) - len(reports)) + list(costs)
         pool_order = sorted(range(len(pool_reports)), key=lambda b: (_failure_rank(pool_reports[b]), pool_costs[b]))
         paths, path_reports, rrt_notes = rrt_fallback(robot, config, pool, pool_reports, pool_order, observation, task,
-                                                      validity, tail_length(task, polish_config), deadline, seed)
+                                                      validity, tail_length(task, polish_config), deadline, seed, trees)
         notes += [f"fallback: {n}" for n in rrt_notes]
         if paths is not None:
             found.append(paths)

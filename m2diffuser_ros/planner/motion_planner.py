@@ -30,7 +30,7 @@ from .fallback import FallbackConfig, plan_b
 from .polish import PolishConfig, polish
 from .result import PlanResult
 from .route import RouteConfig, seed_along_route
-from .validity import ValidityConfig, check_candidates
+from .validity import ObstacleTrees, ValidityConfig, check_candidates, exact_violation
 
 METHODS = ("guided", "unguided", "langevin")
 
@@ -176,13 +176,14 @@ class MotionPlanner:
         if reports is None:
             reports = check_candidates(self.robot, trajs, observation, task, cfg.validity)
         per_candidate = self._costs(trajs, observation, task, diagnostics)
-        order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
+        trees = ObstacleTrees(observation, task)
+        order = self._confirmed_order(trajs, reports, per_candidate, observation, task, trees)
         timings["selection"] = time.perf_counter() - t2
         path, plan_b_notes = ("sampled" if reports[order[0]].valid else ""), []
         if not path and (cfg.fallback.repair or cfg.fallback.rrt):
             t3 = time.perf_counter()
             outcome = plan_b(self.robot, cfg.guidance, cfg.polish, cfg.fallback, trajs, reports,
-                             [c["total"] for c in per_candidate], observation, task, cfg.validity, seed)
+                             [c["total"] for c in per_candidate], observation, task, cfg.validity, seed, trees)
             plan_b_notes = outcome.notes
             if outcome.trajectories is not None:
                 offset = len(reports)
@@ -191,8 +192,8 @@ class MotionPlanner:
                 per_candidate += self._costs(outcome.trajectories, observation, task, {})
                 trajs = torch.cat([trajs, outcome.trajectories.to(trajs.dtype)])
                 reports = reports + outcome.reports
-                order = sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
-            path = outcome.path
+                order = self._confirmed_order(trajs, reports, per_candidate, observation, task, trees)
+            path = outcome.path if reports[order[0]].valid else ""
             timings["plan_b"] = time.perf_counter() - t3
         best = order[0]
         timings["total"] = time.perf_counter() - start
@@ -215,6 +216,22 @@ class MotionPlanner:
             path=path,
             plan_b_notes=plan_b_notes,
         )
+
+    def _confirmed_order(self, trajs: torch.Tensor, reports, per_candidate, observation, task,
+                         trees: ObstacleTrees) -> list[int]:
+        """Candidates ranked valid first, then by cost, after the best valid ones are checked against the scan's
+        points themselves (``exact_violation``) until one passes; those that fail get that violation."""
+        def rank():
+            return sorted(range(len(reports)), key=lambda b: (not reports[b].valid, per_candidate[b]["total"]))
+
+        for b in rank():
+            if not reports[b].valid:
+                break
+            violation = exact_violation(self.robot, trajs[b], observation, task, self.config.validity, trees)
+            if violation is None:
+                break
+            reports[b].violations.append(violation)
+        return rank()
 
     def _costs(self, trajs: torch.Tensor, observation, task, diagnostics: dict) -> list[dict[str, float]]:
         """Per candidate of trajs (B, H, 10): the weighted total and each guidance term's value."""

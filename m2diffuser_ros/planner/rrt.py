@@ -35,15 +35,19 @@ def available() -> bool:
 class RRTConfig:
     """time_limit_s / simplify_time_s: planning and simplification budgets (s). range: RRTConnect's
     largest extension (joint units, m and rad mixed as in the state space). resolution: largest per-joint
-    change between two checked states along an edge (0.02 rad moves the gripper about 2 cm at full reach)."""
+    change between two checked states along an edge (0.02 rad moves the gripper about 2 cm at full reach).
+    max_states: the search also stops after checking this many states (0: time alone), so that a plan does
+    not depend on how busy the CPU is (about 5,000 states per second of one core at 1,024 robot points)."""
 
     time_limit_s: float = 10.0
     simplify_time_s: float = 1.0
     range: float = 1.0
     resolution: float = 0.02
+    max_states: int = 0
 
     def __post_init__(self):
-        if not (self.time_limit_s > 0 and self.simplify_time_s >= 0 and self.range > 0 and self.resolution > 0):
+        if not (self.time_limit_s > 0 and self.simplify_time_s >= 0 and self.range > 0 and self.resolution > 0
+                and self.max_states >= 0):
             raise ValueError(f"invalid RRTConfig {self}")
 
 
@@ -153,7 +157,12 @@ def rrt_connect(joint_limits: np.ndarray, q_start: np.ndarray, q_goal: np.ndarra
     planner.setRange(config.range)
     setup.setPlanner(planner)
     t0 = time.perf_counter()
-    status = setup.solve(config.time_limit_s)
+    deadline, first = t0 + config.time_limit_s, checker.checked
+
+    def done() -> bool:
+        return time.perf_counter() >= deadline or bool(config.max_states and checker.checked - first >= config.max_states)
+
+    status = setup.solve(ob.PlannerTerminationCondition(done))
     planning_s = time.perf_counter() - t0
     if not setup.haveExactSolutionPath():
         return RRTResult(None, str(status.asString()), planning_s, 0.0, checker.checked)

@@ -13,6 +13,7 @@ import torch
 
 from ..guidance.terms import footprint_distance, gripper_box_distance, held_object_distance, scene_distance
 from ..robot import JOINT_NAMES, RobotModel
+from ..scene.labels import LABEL_OBJECT
 from ..task_error import task_errors
 from ..tasks import GoalTask, GraspTask, PlaceTask
 
@@ -32,7 +33,10 @@ class ValidityConfig:
     their own tolerance (negative: a clearance; it must be smaller than the robot's, the object is lowered
     close to the support). footprint_clearance (m): the base footprint's clearance required on the floor map
     (scene/floor.py) at points ``footprint_spacing`` apart, when the observation has one: the legs and low
-    boards that the SDF's voxels cannot resolve (None: not checked)."""
+    boards that the SDF's voxels cannot resolve (None: not checked). exact_clearance (m): the plan to be
+    published is checked once more against the scan's obstacle points themselves (``exact_violation``): no
+    robot point, nor (placement) held-object point, nearer than this to any of them, where the SDF's 4 cm
+    voxels read up to 2 cm long (None: not checked)."""
 
     surface_points: int = 1024
     collision_tolerance: float = -0.01
@@ -52,6 +56,7 @@ class ValidityConfig:
     place_max_tilt_deg: float = 15.0
     footprint_clearance: float | None = 0.01
     footprint_spacing: float = 0.02
+    exact_clearance: float | None = 0.005
 
     def __post_init__(self):
         if self.surface_points < 1 or self.held_points < 1 or not abs(self.collision_tolerance) < 1e3 \
@@ -61,7 +66,7 @@ class ValidityConfig:
 
 # Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
 OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "held_collision_tolerance": 100.0, "self_collision_tolerance": 100.0,
-                   "limit_tolerance": 100.0, "footprint_clearance": -100.0, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
+                   "limit_tolerance": 100.0, "footprint_clearance": -100.0, "exact_clearance": None, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
                    "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "grasp_finger_depth_m": 100.0,
                    "place_min_overlap": 0.0,
                    "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
@@ -170,6 +175,73 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
         v.extend(_task_violations(err, task, config))
         reports.append(CandidateReport(b, v, err))
     return reports
+
+
+class ObstacleTrees:
+    """KD-trees (scipy) of an observation's obstacle scan points, built on first use: ``every`` and ``rest``
+    (a grasp's obstacles without its target; the same tree otherwise); either is None without points."""
+
+    def __init__(self, observation, task):
+        self.observation, self.task = observation, task
+        self._trees = None
+
+    def trees(self):
+        if self._trees is None:
+            from scipy.spatial import cKDTree
+
+            points = np.asarray(self.observation.points, np.float64)
+            labels = np.asarray(self.observation.labels)
+            obstacle = np.isin(labels, self.observation.obstacle_labels)
+            every = cKDTree(points[obstacle]) if obstacle.any() else None
+            rest = every
+            if isinstance(self.task, GraspTask):
+                keep = obstacle & (labels != LABEL_OBJECT)
+                rest = cKDTree(points[keep]) if keep.any() else None
+            self._trees = (every, rest)
+        return self._trees
+
+
+def exact_violation(robot: RobotModel, q: torch.Tensor, observation, task, config: ValidityConfig,
+                    trees: ObstacleTrees | None = None) -> Violation | None:
+    """The check of a plan q (H, 10) against the scan's obstacle points (``exact_clearance``): robot surface
+    points (and a placement's held object but where it rests) keep that distance from every point; a grasp's
+    last waypoint is checked without the target. trees: the observation's ObstacleTrees, built once per plan
+    (None: built here). None when it passes or does not apply."""
+    if config.exact_clearance is None or getattr(observation, "points", None) is None \
+            or getattr(observation, "labels", None) is None:
+        return None
+    every, last_tree = (trees or ObstacleTrees(observation, task)).trees()
+    with torch.no_grad():
+        poses = robot.link_poses(q)
+        points = robot.surface_points(q, config.surface_points, poses=poses).double().cpu().numpy()  # (H, N, 3)
+        held = None
+        if isinstance(task, PlaceTask) and q.shape[0] > 1:
+            tcp = robot.tcp_pose(q[:-1], poses=poses[:-1])
+            local = torch.as_tensor(task.points_in_tcp(config.held_points), dtype=tcp.dtype)
+            held = (local @ tcp[..., :3, :3].transpose(-1, -2) + tcp[..., None, :3, 3]).double().cpu().numpy()
+    bound = config.exact_clearance  # only nearer points matter: the search stops at this distance (inf beyond)
+
+    def nearest(tree, pts: np.ndarray) -> np.ndarray:  # (..., N, 3) -> (...) nearest scan point within bound
+        return tree.query(pts.reshape(-1, 3), distance_upper_bound=bound)[0].reshape(pts.shape[:-1]).min(-1)
+
+    gaps = np.full(q.shape[0], np.inf)
+    if every is not None and q.shape[0] > 1:
+        gaps[:-1] = nearest(every, points[:-1])
+    if last_tree is not None:
+        gaps[-1] = nearest(last_tree, points[-1][None])[0]
+    what = "robot"
+    if held is not None and every is not None:
+        held_gaps = nearest(every, held)
+        if held_gaps.min() < gaps[:-1].min():
+            what = "held object"
+        gaps[:-1] = np.minimum(gaps[:-1], held_gaps)
+    bad = gaps < config.exact_clearance
+    if not bad.any():
+        return None
+    h = _first(bad)
+    return Violation("exact_collision", h, float(config.exact_clearance - gaps.min()),
+                     f"scan points {gaps.min() * 100:.1f} cm from the {what} (at least {config.exact_clearance * 100:g} cm; "
+                     f"first at waypoint {h})")
 
 
 def base_clearance(robot: RobotModel, observation, q: torch.Tensor, config: ValidityConfig) -> np.ndarray | None:
