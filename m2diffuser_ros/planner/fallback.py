@@ -27,7 +27,7 @@ from ..robot import RobotModel
 from ..tasks import GraspTask, PlaceTask
 from .polish import PolishConfig, polish
 from .rrt import RRTConfig, available, path_length_steps, resample_waypoints, rrt_connect
-from .validity import CandidateReport, ValidityConfig, base_clearance, ObstacleTrees, check_candidates, exact_violation
+from .validity import CandidateReport, ObstacleTrees, ValidityConfig, base_clearance, check_candidates, exact_violation
 
 TASK_CONSTRAINTS = ("goal_position", "goal_orientation", "grasp_position", "grasp_orientation", "grasp_fingers",
                     "place_overlap", "place_height", "place_tilt")

@@ -1,4 +1,4 @@
-"""Demo step: a fresh (unseen-family) layout, a few grasp tasks planned by the expert, one rendered."""
+"""Demo step: a fresh (unseen-family) layout, grasp tasks planned by the expert until it solves one, rendered."""
 
 from __future__ import annotations
 
@@ -28,9 +28,15 @@ def demo_step(ctx: dict) -> None:
           f"furniture, {len(layout.supports)} supports, {len(layout.objects)} objects; SDF {geo.frame.shape} at "
           f"{geo.frame.pitch * 100:g} cm ({time.perf_counter() - t0:.1f} s)")
     sampler = ProblemSampler(robot, geo, cfg.tasks)
-    problems = [p for p in (sampler.grasp(k) for k in range(6)) if not isinstance(p, str)][:2]
+    candidates = [p for p in (sampler.grasp(k) for k in range(12)) if not isinstance(p, str)]
+    expert, problems, results = Expert(robot, cfg.expert, seed=0), [], []
     t1 = time.perf_counter()
-    results = Expert(robot, cfg.expert, seed=0).solve(problems, cfg.tasks.approach_distance)
+    for start in range(0, min(len(candidates), 6), 2):  # pairs of tasks until the expert solves one
+        batch = candidates[start:start + 2]
+        problems += batch
+        results += expert.solve(batch, cfg.tasks.approach_distance)
+        if any(r.ok for r in results):
+            break
     print(f"expert: {len(problems)} grasp tasks in {time.perf_counter() - t1:.1f} s -> "
           + ", ".join(f"{p.params['object_id']}: {r.reason}" for p, r in zip(problems, results)))
     ok = [i for i, r in enumerate(results) if r.ok] or [int(np.argmax([r.validation.min_clearance for r in results]))]
