@@ -24,5 +24,13 @@ base_follower:
     kp_angular: 2.0
     max_tracking_error_m: 0.25
     max_tracking_error_rad: 0.5
-    hold_tolerance_m: 0.003
-    hold_tolerance_rad: 0.003
+    # holding at the trajectory's end: the error to the final pose is low-pass filtered; within the tolerance
+    # the base holds (zero command), beyond the drift threshold it corrects slowly, back to the tolerance.
+    # Size the tolerance to the filtered motion-capture noise (5 mm / 0.3 deg filter to ~1 mm / 0.05 deg).
+    hold_tolerance_m: 0.004             # status "holding" within this (m)
+    hold_tolerance_rad: 0.005
+    hold_drift_m: 0.008                 # status "correcting" beyond this, until within the tolerance again (m)
+    hold_drift_rad: 0.01
+    hold_filter_s: 0.5                  # filter time constant (s)
+    hold_max_linear_speed: 0.005        # correction speed limit (m/s)
+    hold_max_angular_speed: 0.02        # rad/s

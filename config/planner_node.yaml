@@ -16,9 +16,12 @@ planner_node:
     reseed: true                        # request k plans with seed planner.seed + k
     scan:
       topic: /scene/points
-      reliability: best_effort          # sensor-data QoS; reliable also matches reliable publishers
+      reliability: reliable             # large scans come in fragments: a reliable reader gets lost ones again;
+                                        # best_effort only for a best-effort publisher
       depth: 1
       max_age_s: 5.0
+      wait_s: 0.5                       # a request waits this long at most for a scan arriving after it
+      first_wait_s: 3.0                 # and this long for the first scan after start-up (DDS discovery)
     pose:
       topic: /vicon/robot/odom
       type: odometry                    # odometry | pose_stamped | transform_stamped

@@ -123,10 +123,10 @@ def base_trajectory(robot, start_pose, delta, start_ns) -> JointTrajectory:
 
 @pytest.fixture(scope="module")
 def loop(graph):
-    """vicon_standin (velocity mode: 30 ms motion-capture latency, 5 mm noise, 50 ms lag) + base_follower."""
+    """vicon_standin (velocity mode: 30 ms motion-capture latency, 5 mm / 0.3 deg noise, 50 ms lag) + base_follower."""
     vicon = graph.add(ViconStandin("vicon_loop", **graph.node_kwargs({
         "mode": "velocity", "odom_topic": "/loop/odom", "cmd_topic": "/loop/cmd_vel", "latency_s": 0.03,
-        "position_noise_m": 0.005, "yaw_noise_rad": 0.002, "velocity_lag_s": 0.05, "reliability": "reliable"})))
+        "position_noise_m": 0.005, "yaw_noise_rad": math.radians(0.3), "velocity_lag_s": 0.05, "reliability": "reliable"})))
     # pose.max_age_s 2.0 instead of 0.1: a loaded 2-core CI machine has stalled this process's motion-capture
     # stand-in for up to 0.9 s, and a stale pose stops the follower for good (as it should on the robot); the
     # reaction to a stale pose is measured against the setting, whatever it is
@@ -164,6 +164,32 @@ def test_the_follower_drives_the_base_to_the_plan_end_within_3_cm_and_2_deg(grap
     assert {kv.key for kv in status.values} >= {"state", "progress", "max_position_error_m"}
     periods = np.array(list(follower.periods_s)[-200:])
     assert abs(np.median(periods) - 0.02) < 0.005
+
+
+def test_after_the_end_the_base_holds_still_within_1_cm_and_1_deg(graph, loop, robot):
+    vicon, follower = loop["vicon"], loop["follower"]
+    statuses = Inbox(graph, "diagnostic_msgs/DiagnosticStatus", "/follower_loop/status")
+    msg = base_trajectory(robot, true_pose(vicon), (0.6, 0.3, 0.5), now_ns(follower) + int(0.3 * NS_PER_S))
+    loop["publisher"].publish(msg)
+    end = np.array(msg.points[-1].positions)
+    end_ns = stamp_to_ns(msg.header.stamp) + msg.points[-1].time_from_start.sec * NS_PER_S \
+        + msg.points[-1].time_from_start.nanosec
+    wait_for(lambda: now_ns(follower) > end_ns + 5 * NS_PER_S, (end_ns - now_ns(follower)) / NS_PER_S + 30.0,
+             "5 s after the trajectory's end")
+    after = np.array([c for c in list(follower.commands) if c[0] >= end_ns])
+    speed = np.hypot(after[:, 1], after[:, 2])
+    assert len(after) > 100 and speed.max() <= 0.005 + 1e-9, f"commanded {speed.max() * 100:.2f} cm/s after the end"
+    final = true_pose(vicon)
+    print(f"after the end: {len(after)} commands, max {speed.max() * 100:.2f} cm/s; final error "
+          f"{np.hypot(*(final[:2] - end[:2])) * 100:.2f} cm / "
+          f"{abs(math.degrees(math.remainder(final[2] - end[2], 2 * math.pi))):.2f} deg")
+    assert np.hypot(*(final[:2] - end[:2])) <= 0.01, (final, end)
+    assert abs(math.degrees(math.remainder(final[2] - end[2], 2 * math.pi))) <= 1.0, (final, end)
+    count = len(statuses)
+    status = statuses.wait(count + 1, 5.0, "a status after the end")
+    values = {kv.key: kv.value for kv in status.values}
+    assert values["state"] in ("holding", "correcting") and "hold_corrections" in values, values
+    assert follower.follower.state in ("holding", "correcting") and follower.follower.corrections <= 1
 
 
 def test_a_replaced_trajectory_is_followed_from_the_new_start(graph, loop, robot):

@@ -4,7 +4,8 @@ Subscribes to the base JointTrajectory (base_x, base_y, base_theta in the world 
 planner_node publishes) and to the motion-capture pose (Odometry, PoseStamped or TransformStamped),
 and publishes body-frame Twist / TwistStamped commands at ``rate_hz`` on ``cmd_topic``. The control
 law, the limits and the stop conditions are ``m2diffuser_ros.service.base_follower``'s; this node adds
-the topics, the ~/stop service (std_srvs/Trigger), the status (diagnostic_msgs/DiagnosticStatus) and
+the topics, the ~/stop service (std_srvs/Trigger), the status (diagnostic_msgs/DiagnosticStatus: the
+state, ``holding`` or ``correcting`` after the trajectory's end, with the hold's correction count) and
 a record of its command periods (``periods_s``, for the loop-jitter benchmark).
 
 The command loop is a thread of its own on absolute deadlines (start + k / rate_hz, wall clock), not an
@@ -35,7 +36,7 @@ from .qos import command_qos, stream_qos
 
 POSE_MESSAGES = {"odometry": Odometry, "pose_stamped": PoseStamped, "transform_stamped": TransformStamped}
 LEVELS = {"idle": DiagnosticStatus.OK, "waiting": DiagnosticStatus.OK, "following": DiagnosticStatus.OK,
-          "holding": DiagnosticStatus.OK, "stopped": DiagnosticStatus.WARN}
+          "holding": DiagnosticStatus.OK, "correcting": DiagnosticStatus.OK, "stopped": DiagnosticStatus.WARN}
 
 
 class BaseFollowerNode(Node):
@@ -169,6 +170,7 @@ class BaseFollowerNode(Node):
                   "position_error_m": f"{command.position_error_m:.4f}", "yaw_error_rad": f"{command.yaw_error_rad:.4f}",
                   "max_position_error_m": f"{f.max_position_error_m:.4f}",
                   "max_yaw_error_rad": f"{f.max_yaw_error_rad:.4f}",
+                  "hold_corrections": str(f.corrections),
                   "duration_s": f"{f.trajectory.duration_s:.3f}" if f.trajectory is not None else "0"}
         text = (f"{command.state} {command.progress * 100:.0f} %, error {command.position_error_m * 100:.1f} cm "
                 f"(max {f.max_position_error_m * 100:.1f} cm)" + (f": {command.reason}" if command.reason else ""))

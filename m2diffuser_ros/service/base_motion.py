@@ -176,6 +176,12 @@ class VelocityBase:
                 self._history.pop(0)
             return pose
 
+    def displace(self, delta) -> None:
+        """Move the base by ``delta`` (x, y, yaw, world frame) at once, as a push would (tests of the hold)."""
+        with self._lock:
+            t, pose, velocity = self._history[-1]
+            self._history.append((t + 1, pose + np.asarray(delta, dtype=np.float64), velocity))
+
     def _sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
             history = list(self._history)

@@ -39,15 +39,23 @@ class ScanInput:
 
     topic: str = param("/scene/points", "sensor_msgs/PointCloud2 scan in the world frame: labelled (a uint32 'label' "
                                          "field) or bare x, y, z with the targets as boxes")
-    reliability: str = param("best_effort", "QoS reliability of the scan subscription: best_effort (sensor data) or reliable")
+    reliability: str = param("reliable", "QoS reliability of the scan subscription: reliable (a scan of a few MB comes "
+                                         "in many fragments, and a reliable reader gets lost ones sent again) or "
+                                         "best_effort (only for a best-effort publisher: a scan with one fragment lost "
+                                         "is lost whole)")
     depth: int = param(1, "QoS history depth of the scan subscription (only the latest scan is kept)")
     max_age_s: float = param(5.0, "refuse to plan on a scan whose header stamp is older than this (s); 0 disables")
+    wait_s: float = param(0.5, "a request waits up to this long for a scan that arrives after it (one still in transit "
+                               "when the request comes, or the stream's next), then plans on the latest; 0: no wait")
+    first_wait_s: float = param(3.0, "before the node's first scan (DDS still matching the publisher after start-up), "
+                                     "a request waits up to this long for it (s)")
 
     def __post_init__(self):
         _check_topic("scan", "topic", self.topic)
         _check_choice("scan", "reliability", self.reliability, RELIABILITIES)
-        if self.depth < 1 or self.max_age_s < 0:
-            raise ValueError(f"scan.depth must be >= 1 and scan.max_age_s >= 0, got {self.depth}, {self.max_age_s}")
+        if self.depth < 1 or min(self.max_age_s, self.wait_s, self.first_wait_s) < 0:
+            raise ValueError(f"scan.depth must be >= 1, scan.max_age_s, wait_s and first_wait_s >= 0, got {self.depth}, "
+                             f"{self.max_age_s}, {self.wait_s}, {self.first_wait_s}")
 
 
 @dataclass(frozen=True)
@@ -183,8 +191,16 @@ class BaseFollowerConfig:
     kp_angular: float = param(2.0, "feedback gain on the yaw error (1/s)")
     max_tracking_error_m: float = param(0.25, "stop when the position error exceeds this while following (m)")
     max_tracking_error_rad: float = param(0.5, "stop when the yaw error exceeds this while following (rad)")
-    hold_tolerance_m: float = param(0.003, "at the end, position errors below this command nothing (m)")
-    hold_tolerance_rad: float = param(0.003, "at the end, yaw errors below this command nothing (rad)")
+    hold_tolerance_m: float = param(0.004, "at the end: a filtered position error within this holds the base with "
+                                           "zero commands (m)")
+    hold_tolerance_rad: float = param(0.005, "at the end: a filtered yaw error within this holds with zero commands (rad)")
+    hold_drift_m: float = param(0.008, "at the end: only a filtered position error beyond this is a drift that the "
+                                       "follower corrects again (m; hysteresis above hold_tolerance_m)")
+    hold_drift_rad: float = param(0.01, "at the end: only a filtered yaw error beyond this is corrected again (rad)")
+    hold_filter_s: float = param(0.5, "at the end: time constant of the low-pass filter on the error to the final pose "
+                                      "(s); 0.5 s turns 5 mm / 0.3 deg motion-capture noise into about 1 mm / 0.05 deg")
+    hold_max_linear_speed: float = param(0.005, "at the end: the most (vx, vy) speed of a correction (m/s)")
+    hold_max_angular_speed: float = param(0.02, "at the end: the most yaw rate of a correction (rad/s)")
 
     def __post_init__(self):
         for name in ("trajectory_topic", "cmd_topic", "status_topic"):
@@ -193,9 +209,14 @@ class BaseFollowerConfig:
         positive = ("rate_hz", "status_rate_hz", "max_linear_speed", "max_linear_accel", "max_angular_speed",
                     "max_angular_accel", "max_tracking_error_m", "max_tracking_error_rad")
         bad = [n for n in positive if not getattr(self, n) > 0] + ([] if self.pose.max_age_s > 0 else ["pose.max_age_s"])
-        if bad or min(self.kp_linear, self.kp_angular, self.hold_tolerance_m, self.hold_tolerance_rad) < 0:
-            raise ValueError(f"base_follower needs {', '.join(positive)} > 0 and the gains and tolerances >= 0 "
-                             f"(bad: {bad or 'a gain or tolerance'})")
+        if bad or min(self.kp_linear, self.kp_angular, self.hold_tolerance_m, self.hold_tolerance_rad,
+                      self.hold_filter_s, self.hold_max_linear_speed, self.hold_max_angular_speed) < 0:
+            raise ValueError(f"base_follower needs {', '.join(positive)} > 0 and the gains, tolerances, hold_filter_s "
+                             f"and hold speeds >= 0 (bad: {bad or 'a gain, tolerance or hold setting'})")
+        if self.hold_drift_m < self.hold_tolerance_m or self.hold_drift_rad < self.hold_tolerance_rad:
+            raise ValueError(f"base_follower needs hold_drift_m >= hold_tolerance_m and hold_drift_rad >= "
+                             f"hold_tolerance_rad (the hysteresis), got {self.hold_drift_m} < {self.hold_tolerance_m} "
+                             f"or {self.hold_drift_rad} < {self.hold_tolerance_rad}")
 
     def limits(self):
         """The controller's FollowerLimits."""
