@@ -121,7 +121,8 @@ def test_the_first_request_after_start_up_plans_on_a_200k_point_scan_published_j
             stamp_ns, count, _ = used_scan(response.message)
             results.append((stamp_ns == stamp_to_ns(msg.header.stamp), count))
         finally:
-            assert interrupt(proc) == 0
+            code = interrupt(proc)
+        assert code == 0, f"planner_node exited with {code}"
     assert results == [(True, len(points))] * 5, results
 
 
@@ -155,5 +156,5 @@ def test_back_to_back_requests_with_scans_at_10_hz_are_never_refused_for_a_stale
         assert not stale and not refused, refused
         assert max(ages) <= 1.0, ages
     finally:
-        assert interrupt(proc) == 0
-        interrupt(scans)
+        codes = interrupt(proc), interrupt(scans)
+    assert codes[0] == 0, f"planner_node exited with {codes[0]}"
