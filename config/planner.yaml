@@ -85,6 +85,8 @@ fallback:               # plan B when no sampled candidate is valid (planner/fal
   range: 1.0            # RRTConnect's largest extension (joint units)
   resolution: 0.03      # largest per-joint change between checked states along an edge
   budget_s: 20.0        # plan B's whole time (wall clock, a safety net); no goal is started once it is spent
+  new_ends: 32          # when no candidate's end leads anywhere (goal, grasp): jittered copies of each end moved onto the task's pose
+  new_end_iterations: 20  # damped least-squares steps for them
 langevin:
   steps: 50
   alpha_start: 0.3

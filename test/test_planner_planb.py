@@ -139,7 +139,7 @@ def test_plan_b_says_why_it_failed_when_the_goal_is_inside_the_wall(robot):
     assert outcome.path == ""
     assert outcome.notes[0].startswith("repair: 0 of 1 valid")
     if available():
-        assert any("invalid goal configuration" in n for n in outcome.notes), outcome.notes
+        assert any("its end is not free" in n for n in outcome.notes), outcome.notes
 
 
 def test_the_exact_check_sees_scan_points_nearer_than_the_clearance_and_spares_the_grasped_target(robot):

@@ -3,7 +3,8 @@
 1. **Repair**: the best few failing candidates are polished again, their whole trajectory against
    denser robot points than the guidance's (``repair_surface_points``), then checked.
 2. **Fallback**: OMPL RRTConnect (planner/rrt.py) in the scan, from q0 to the end of the best
-   candidates whose end already meets the task: for grasping to the first waypoint of the approach
+   candidates whose end already meets the task (or, when none leads anywhere, to other solutions of the
+   task's pose near them, ``new_ends``): for grasping to the first waypoint of the approach
    line, for placement to the first of the descent, whose last waypoints are kept as sampled. The path
    is shortcut by OMPL's simplifier, resampled evenly in step-limit units, and judged by the same
    validity check as every candidate.
@@ -24,8 +25,9 @@ import torch
 from ..guidance.config import GuidanceConfig
 from ..guidance.terms import held_object_distance, scene_distance
 from ..robot import RobotModel
-from ..tasks import GraspTask, PlaceTask
-from .polish import PolishConfig, polish
+from ..task_error import task_errors
+from ..tasks import GoalTask, GraspTask, PlaceTask
+from .polish import PolishConfig, approach_line, nearest_grasp_pose, polish, reach_tcp_poses, smoothstep_blend
 from .rrt import RRTConfig, available, path_length_steps, resample_waypoints, rrt_connect
 from .validity import CandidateReport, ObstacleTrees, ValidityConfig, base_clearance, check_candidates, exact_violation
 
@@ -42,7 +44,10 @@ class FallbackConfig:
     per goal; max_states: its budget in checked states (about 5,000 per second of one core; the result then
     does not depend on the CPU's load); simplify_time_s: the shortcut's; range, resolution: RRTConnect's extension and edge-check
     spacing (joint units). budget_s: plan B's whole time (the repair included); a goal is not started once
-    it is spent. The two times are safety nets for a loaded CPU: on an idle one, max_states binds first."""
+    it is spent. The two times are safety nets for a loaded CPU: on an idle one, max_states binds first.
+    new_ends: when no candidate's end leads to a valid path (goal reaching and grasping), this many jittered
+    copies of each end are moved onto the task's pose by damped least squares (``new_end_iterations`` steps),
+    and the free ones are tried as goals too (0: not)."""
 
     repair: bool = True
     repair_candidates: int = 4
@@ -56,9 +61,12 @@ class FallbackConfig:
     range: float = 1.0
     resolution: float = 0.03
     budget_s: float = 20.0
+    new_ends: int = 32
+    new_end_iterations: int = 20
 
     def __post_init__(self):
-        if min(self.repair_candidates, self.repair_iterations, self.goals) < 0 or self.repair_surface_points < 1:
+        if min(self.repair_candidates, self.repair_iterations, self.goals, self.new_ends, self.new_end_iterations) < 0 \
+                or self.repair_surface_points < 1:
             raise ValueError(f"fallback counts must be >= 0 and repair_surface_points >= 1, got {self}")
         if not (self.time_limit_s > 0 and self.max_states >= 0 and self.simplify_time_s >= 0 and self.range > 0 and self.resolution > 0
                 and self.budget_s > 0):
@@ -151,11 +159,12 @@ def repair(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishCon
 
 
 def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor, reports: list[CandidateReport],
-                 order: list[int], observation, task, validity: ValidityConfig, keep: int, deadline: float,
-                 seed: int, trees: ObstacleTrees | None = None) -> tuple[torch.Tensor | None, list[CandidateReport], list[str]]:
+                 order: list[int], observation, task, validity: ValidityConfig, polish_config: PolishConfig,
+                 deadline: float, seed: int, trees: ObstacleTrees | None = None) -> tuple[torch.Tensor | None, list[CandidateReport], list[str]]:
     """RRTConnect from q0 to waypoint H-1-keep of the best candidates whose end meets the task (at most
     ``goals``), their last ``keep`` waypoints kept; stops at the first valid trajectory or at ``deadline``
     (perf_counter). Returns (trajectories (K, H, 10) or None, their reports, notes)."""
+    keep = tail_length(task, polish_config)
     horizon = trajs.shape[1]
     join = horizon - 1 - keep
     checker = ScanStateChecker(robot, observation, task, validity)
@@ -168,36 +177,88 @@ def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor,
     if not bool(checker(torch.as_tensor(q0[None]))[0]):
         return None, [], ["the start configuration is within the validity's clearance of the scan"]
     out, out_reports, notes = [], [], []
-    for b in goals:
+
+    def connect(label: str, traj: torch.Tensor) -> bool:
+        """RRTConnect to waypoint ``join`` of traj (H, 10), its tail kept; True when the result is valid."""
         left = deadline - time.perf_counter()
         if left <= 0.05:
             notes.append("plan B's budget spent")
-            break
-        tail = trajs[b, join:].double().cpu()
+            return False
+        tail = traj[join:].double().cpu()
         # the last waypoint may touch: the grasp's target, the placed object's support (check_candidates judges it)
-        if keep and not bool(checker(tail[:-1]).all()):
-            notes.append(f"goal {b}: its last waypoints are not free")
-            continue
+        free = checker(tail[:-1] if keep else tail)
+        if not bool(free.all()):
+            notes.append(f"{label}: {'its last waypoints are' if keep else 'its end is'} not free")
+            return False
         rrt = RRTConfig(min(config.time_limit_s, left), config.simplify_time_s, config.range, config.resolution,
                         config.max_states)
         result = rrt_connect(limits, q0, tail[0].numpy(), checker, rrt, seed)
         if not result.solved:
-            notes.append(f"goal {b}: RRTConnect {result.status.lower()} in {result.planning_s:.2f} s")
-            continue
+            notes.append(f"{label}: RRTConnect {result.status.lower()} in {result.planning_s:.2f} s")
+            return False
         if path_length_steps(result.path, step_limits) > join:
-            notes.append(f"goal {b}: the path needs more than the horizon's {join} steps")
-            continue
+            notes.append(f"{label}: the path needs more than the horizon's {join} steps")
+            return False
         head = resample_waypoints(result.path, join + 1, step_limits)
-        traj = np.concatenate([head, tail[1:].numpy()]) if keep else head
-        traj_t = torch.as_tensor(traj, dtype=trajs.dtype, device=trajs.device)[None]
-        report = checked(robot, traj_t, observation, task, validity, trees)[0]
-        out.append(traj_t[0])
+        path = np.concatenate([head, tail[1:].numpy()]) if keep else head
+        path_t = torch.as_tensor(path, dtype=trajs.dtype, device=trajs.device)[None]
+        report = checked(robot, path_t, observation, task, validity, trees)[0]
+        out.append(path_t[0])
         out_reports.append(report)
         if report.valid:
-            notes.append(f"goal {b}: RRTConnect in {result.planning_s + result.simplify_s:.2f} s, valid")
-            break
-        notes.append(f"goal {b}: RRTConnect's path fails the check: {report.reason()}")
+            notes.append(f"{label}: RRTConnect in {result.planning_s + result.simplify_s:.2f} s, valid")
+            return True
+        notes.append(f"{label}: RRTConnect's path fails the check: {report.reason()}")
+        return False
+
+    if any(connect(f"goal {b}", trajs[b]) for b in goals):
+        return torch.stack(out), out_reports, notes
+    if config.new_ends and not isinstance(task, PlaceTask) and time.perf_counter() < deadline - 0.05:
+        ends = new_ends(robot, trajs[goals], task, checker, validity, polish_config, config, keep, seed)
+        notes.append(f"{len(ends)} new free end configurations of the task's pose")
+        for k, traj in enumerate(ends[:config.goals]):
+            if connect(f"new end {k}", traj):
+                break
     return (torch.stack(out) if out else None), out_reports, notes
+
+
+def new_ends(robot: RobotModel, trajs: torch.Tensor, task, checker: ScanStateChecker, validity: ValidityConfig,
+             polish_config: PolishConfig, config: FallbackConfig, keep: int, seed: int) -> torch.Tensor:
+    """Trajectories (K, H, 10) like trajs (G, H, 10) whose ends are other solutions of the task's pose (a goal
+    pose, or the grasp nearest each): ``new_ends`` jittered copies of every end moved onto the pose by damped
+    least squares, kept when they meet the task's tolerances and pass the checker (a grasp's approach line
+    rebuilt before the last), ranked by their distance to the end they started from. A goal pose is also
+    backed off along its approach axis, up to 3/4 of the goal's position tolerance (the pose itself may touch
+    the object it was rendered around)."""
+    generator = torch.Generator().manual_seed(int(seed))
+    ends = trajs[:, -1].double().cpu()
+    copies = ends.repeat_interleave(config.new_ends, 0)
+    scale = torch.tensor([0.25, 0.25, 0.5] + [0.5] * 7, dtype=torch.float64)  # the base anywhere within ~0.5 m
+    jitter = torch.randn(copies.shape, generator=generator, dtype=torch.float64) * scale
+    jitter[::config.new_ends] = 0.0  # the unjittered end first
+    seeds = copies + jitter
+    if isinstance(task, GoalTask):  # the goal pose, and backed off along its approach axis within the tolerance
+        targets = torch.as_tensor(task.goal_pose, dtype=torch.float64)[None].repeat(len(seeds), 1, 1)
+        back = torch.linspace(0.0, 0.75 * validity.goal_position_m, config.new_ends, dtype=torch.float64)
+        targets[:, :3, 3] -= back.repeat(len(ends))[:, None] * targets[:, :3, 2]
+    else:
+        targets = nearest_grasp_pose(robot.tcp_pose(seeds), task.grasp_poses, 0.05)
+    solved = reach_tcp_poses(robot, seeds, targets.contiguous(), config.new_end_iterations)
+    errors = task_errors(robot.tcp_pose(solved).numpy(), task)
+    if isinstance(task, GoalTask):
+        ok = (errors["position_error_m"] <= validity.goal_position_m) & (errors["orientation_error_deg"] <= validity.goal_orientation_deg)
+    else:
+        ok = (errors["position_error_m"] <= validity.grasp_position_m) & (errors["orientation_error_deg"] <= validity.grasp_orientation_deg)
+    ok = torch.as_tensor(ok) & (checker(solved) if not isinstance(task, GraspTask) else torch.ones(len(solved), dtype=bool))
+    index = torch.nonzero(ok).flatten()
+    if len(index) == 0:
+        return trajs[:0]
+    origin = torch.div(index, config.new_ends, rounding_mode="floor")
+    out = smoothstep_blend(trajs[origin].double().cpu(), solved[index] - trajs[origin, -1].double().cpu())
+    if isinstance(task, GraspTask) and keep:
+        out = approach_line(robot, out, keep, polish_config.approach_distance, polish_config.approach_iterations)
+    moved = (solved[index] - ends[origin]).abs().amax(-1)
+    return out[torch.argsort(moved)].to(trajs.dtype)
 
 
 def plan_b(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishConfig, config: FallbackConfig,
@@ -225,7 +286,7 @@ def plan_b(robot: RobotModel, guidance: GuidanceConfig, polish_config: PolishCon
         pool_costs = [0.0] * (len(pool_reports) - len(reports)) + list(costs)
         pool_order = sorted(range(len(pool_reports)), key=lambda b: (_failure_rank(pool_reports[b]), pool_costs[b]))
         paths, path_reports, rrt_notes = rrt_fallback(robot, config, pool, pool_reports, pool_order, observation, task,
-                                                      validity, tail_length(task, polish_config), deadline, seed, trees)
+                                                      validity, polish_config, deadline, seed, trees)
         notes += [f"fallback: {n}" for n in rrt_notes]
         if paths is not None:
             found.append(paths)

@@ -66,7 +66,7 @@ class ValidityConfig:
 
 # Thresholds that accept every candidate (demos and tests of the publishing path with untrained networks).
 OPEN_THRESHOLDS = {"collision_tolerance": 100.0, "held_collision_tolerance": 100.0, "self_collision_tolerance": 100.0,
-                   "limit_tolerance": 100.0, "footprint_clearance": -100.0, "exact_clearance": None, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
+                   "limit_tolerance": 100.0, "footprint_clearance": -100.0, "exact_clearance": -100.0, "step_limit_factor": 100.0, "grasp_position_m": 100.0, "grasp_orientation_deg": 360.0,
                    "goal_position_m": 100.0, "goal_orientation_deg": 360.0, "grasp_finger_depth_m": 100.0,
                    "place_min_overlap": 0.0,
                    "place_height_band_m": (-100.0, 100.0), "place_max_tilt_deg": 180.0}
