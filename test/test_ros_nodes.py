@@ -303,7 +303,8 @@ def test_every_refusal_names_its_reason_and_the_node_keeps_answering(graph, stri
     assert message.startswith("no valid trajectory: failed: "), message
     constraints = ("scene collision", "self-collision", "beyond its limit", "step exceeds", "grasp position error",
                    "grasp orientation error")
-    assert any(c in message for c in constraints) and "0/2 candidates valid" in message, message
+    assert any(c in message for c in constraints) and "0/4 candidates valid" in message, message  # 2 sampled, 2 repaired
+    assert "plan B: repair: 0 of 2 valid" in message, message
     assert node.outcomes[-1].kind == "grasp" and not node.outcomes[-1].success
     assert all(not o.success for o in node.outcomes)
 

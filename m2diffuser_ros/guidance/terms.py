@@ -176,7 +176,8 @@ class FootprintCost(WeightedTerm):
     """The base body against the floor map (scene/floor.py): the CHOMP hinge of the map's signed distance
     at points filling the base's footprint (``RobotModel.footprint_points``, ``spacing`` m apart), summed
     over points and waypoints. It sees the table legs and low boards that the scene SDF's voxels and the
-    sparse surface points miss. Zero when the observation has no floor map."""
+    sparse surface points miss. Zero when the observation has no floor map. margin (m): the hinge's margin.
+    spacing (m): between the footprint's points."""
 
     margin: float = 0.04
     spacing: float = 0.04

@@ -42,12 +42,12 @@ class FallbackConfig:
     waypoint for their collision cost. rrt: run OMPL RRTConnect when the repair fails. goals: end
     configurations tried (the best candidates whose end meets the task). time_limit_s: RRTConnect's budget
     per goal; max_states: its budget in checked states (about 5,000 per second of one core; the result then
-    does not depend on the CPU's load); simplify_time_s: the shortcut's; range, resolution: RRTConnect's extension and edge-check
-    spacing (joint units). budget_s: plan B's whole time (the repair included); a goal is not started once
+    does not depend on the CPU's load); simplify_time_s: the shortcut's. range: RRTConnect's largest extension (joint
+    units). resolution: the largest per-joint change between checked states along an edge (joint units). budget_s: plan B's whole time (the repair included); a goal is not started once
     it is spent. The two times are safety nets for a loaded CPU: on an idle one, max_states binds first.
     new_ends: when no candidate's end leads to a valid path (goal reaching and grasping), this many jittered
-    copies of each end are moved onto the task's pose by damped least squares (``new_end_iterations`` steps),
-    and the free ones are tried as goals too (0: not)."""
+    copies of each end are moved onto the task's pose by damped least squares, and the free ones are tried as
+    goals too (0: not). new_end_iterations: the damped least-squares steps of that."""
 
     repair: bool = True
     repair_candidates: int = 4

@@ -32,8 +32,8 @@ class ValidityConfig:
     against the scene and the floor at every waypoint but the last (where it rests on its support), with
     their own tolerance (negative: a clearance; it must be smaller than the robot's, the object is lowered
     close to the support). footprint_clearance (m): the base footprint's clearance required on the floor map
-    (scene/floor.py) at points ``footprint_spacing`` apart, when the observation has one: the legs and low
-    boards that the SDF's voxels cannot resolve (None: not checked). exact_clearance (m): the plan to be
+    (scene/floor.py), when the observation has one: the legs and low boards that the SDF's voxels cannot
+    resolve (None: not checked). footprint_spacing (m): between the footprint's points. exact_clearance (m): the plan to be
     published is checked once more against the scan's obstacle points themselves (``exact_violation``): no
     robot point, nor (placement) held-object point, nearer than this to any of them, where the SDF's 4 cm
     voxels read up to 2 cm long (None: not checked)."""
