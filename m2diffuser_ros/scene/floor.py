@@ -20,9 +20,10 @@ from scipy import ndimage
 
 @dataclass(frozen=True)
 class FloorConfig:
-    """min_height / max_height (m, base frame): the slab of scan points that the base body can hit (the
-    base is 0.30 m tall, the arm's pedestal reaches 0.35 m). cell (m): the map's resolution. enabled: build
-    the map with every observation (false: no floor map; the footprint terms and checks are then skipped)."""
+    """enabled: build the map with every observation (false: no floor map, and no footprint term or check).
+    min_height (m, base frame): the lowest scan points that count (the crop drops the floor below it).
+    max_height (m, base frame): the highest (the base is 0.30 m tall, the arm's pedestal reaches 0.35 m).
+    cell (m): the map's resolution."""
 
     enabled: bool = True
     min_height: float = 0.02
