@@ -146,7 +146,9 @@ def test_grasp_last_waypoint_is_checked_against_the_contact_field(planner, free_
     assert "collision" not in without.reason()  # no contact field: the last waypoint may touch anything
     observed = SimpleNamespace(**vars(free_observation), contact_field=lambda: support)
     report = check_candidates(robot, traj, observed, task, config)[0]
-    assert not report.valid and "scene collision" in report.reason() and "waypoint 49" in report.reason()
+    assert not report.valid and "scene collision" in report.reason()
+    first = int(re.search(r"first at waypoint (\d+)", report.reason()).group(1))
+    assert first >= 49 - config.approach_contact_waypoints, report.reason()  # the approach and the end, not before
 
 
 def test_placement_validity_checks_the_held_object_but_not_where_it_rests(planner, free_observation):

@@ -158,8 +158,9 @@ def test_the_exact_check_sees_scan_points_nearer_than_the_clearance_and_spares_t
     far = SimpleNamespace(points=(tip + np.array([0.0, 0.0, 0.5]))[None], labels=np.array([0]), obstacle_labels=(0, 1))
     assert exact_violation(robot, q, far, goal, config) is None
     assert exact_violation(robot, q, obs, goal, replace(config, exact_clearance=None)) is None
-    # a grasp: the target's points may touch the last waypoint, not the ones before it
+    # a grasp: the target's points may touch the last waypoint and come near its approach, not the waypoints before
     grasp = GraspTask("target", near[None], robot.tcp_pose(q[-1:].double()).numpy())
     target = SimpleNamespace(points=near[None], labels=np.array([1]), obstacle_labels=(0, 1))
     assert exact_violation(robot, q[-1:], target, grasp, config) is None
-    assert exact_violation(robot, q, target, grasp, config).waypoint == 0
+    assert exact_violation(robot, q, target, grasp, replace(config, approach_contact_waypoints=1)).waypoint == 0
+    assert exact_violation(robot, q, target, grasp, replace(config, approach_contact_waypoints=2)) is None

@@ -31,6 +31,7 @@ from .polish import PolishConfig, approach_line, nearest_grasp_pose, polish, rea
 from .rrt import RRTConfig, available, path_length_steps, resample_waypoints, rrt_connect
 from .validity import CandidateReport, ObstacleTrees, ValidityConfig, base_clearance, check_candidates, exact_violation
 
+TAIL_CONSTRAINTS = ("collision", "held_collision", "self_collision", "footprint", "approach_fingers")
 TASK_CONSTRAINTS = ("goal_position", "goal_orientation", "grasp_position", "grasp_orientation", "grasp_fingers",
                     "place_overlap", "place_height", "place_tilt")
 
@@ -185,10 +186,11 @@ def rrt_fallback(robot: RobotModel, config: FallbackConfig, trajs: torch.Tensor,
             notes.append("plan B's budget spent")
             return False
         tail = traj[join:].double().cpu()
-        # the last waypoint may touch: the grasp's target, the placed object's support (check_candidates judges it)
-        free = checker(tail[:-1] if keep else tail)
-        if not bool(free.all()):
-            notes.append(f"{label}: {'its last waypoints are' if keep else 'its end is'} not free")
+        # the tail as the validity judges it (a grasp's approach near its target, a placement's object at rest)
+        blocked = [v for v in check_candidates(robot, traj[None, join:], observation, task, validity)[0].violations
+                   if v.constraint in TAIL_CONSTRAINTS]
+        if blocked:
+            notes.append(f"{label}: {'its last waypoints are' if keep else 'its end is'} not free: {blocked[0].message}")
             return False
         rrt = RRTConfig(min(config.time_limit_s, left), config.simplify_time_s, config.range, config.resolution,
                         config.max_states)

@@ -36,7 +36,10 @@ class ValidityConfig:
     resolve (None: not checked). footprint_spacing (m): between the footprint's points. exact_clearance (m): the plan to be
     published is checked once more against the scan's obstacle points themselves (``exact_violation``): no
     robot point, nor (placement) held-object point, nearer than this to any of them, where the SDF's 4 cm
-    voxels read up to 2 cm long (None: not checked)."""
+    voxels read up to 2 cm long (None: not checked). approach_contact_waypoints: grasping: the waypoints before
+    the last that approach the target (the polish's approach line) are checked like the last one, against the
+    scene without the target, and the target's points may reach at most grasp_finger_depth_m into the open
+    gripper's finger and palm boxes there (the open fingers slide around the object; 0: the last alone)."""
 
     surface_points: int = 1024
     collision_tolerance: float = -0.01
@@ -57,8 +60,11 @@ class ValidityConfig:
     footprint_clearance: float | None = 0.01
     footprint_spacing: float = 0.02
     exact_clearance: float | None = 0.005
+    approach_contact_waypoints: int = 6
 
     def __post_init__(self):
+        if self.approach_contact_waypoints < 0:
+            raise ValueError(f"approach_contact_waypoints must be >= 0, got {self.approach_contact_waypoints}")
         if self.surface_points < 1 or self.held_points < 1 or not abs(self.collision_tolerance) < 1e3 \
                 or not abs(self.held_collision_tolerance) < 1e3 or self.step_limit_factor <= 0:
             raise ValueError(f"invalid ValidityConfig {self}")
@@ -115,8 +121,9 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
         pts = robot.surface_points(q, config.surface_points, poses=poses)
         depth = scene_distance(observation.sdf, pts, robot, config.floor_height).min(-1).values  # (B, H)
         contact = getattr(observation, "contact_field", lambda: None)() if isinstance(task, GraspTask) else None
-        if contact is not None:  # the grasp's last waypoint may touch the target, not the rest of the scene
-            depth[:, -1] = scene_distance(contact, pts[:, -1], robot, config.floor_height).min(-1).values
+        near = min(config.approach_contact_waypoints, q.shape[1] - 1) + 1  # a grasp's waypoints at its target
+        if contact is not None:  # they may come near the target (the last touches it), not the rest of the scene
+            depth[:, -near:] = scene_distance(contact, pts[:, -near:], robot, config.floor_height).min(-1).values
         depth = depth.cpu().numpy()
         self_d = robot.self_collision_distance(q, poses=poses).cpu().numpy()
         footprint = base_clearance(robot, observation, q, config)  # (B, H) or None
@@ -127,9 +134,11 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
             tcp_all = robot.tcp_pose(q[:, :-1], poses=poses[:, :-1])
             held = held_object_distance(observation.sdf, tcp_all, task, config.held_points, config.floor_height)
             held = held.min(-1).values.cpu().numpy()
-        finger_depth = None
-        if isinstance(task, GraspTask):  # (B,) deepest target point inside the gripper boxes (m)
-            finger_depth = (-gripper_box_distance(robot, tcp_t, task.object_points)).amax((-1, -2)).cpu().numpy()
+        finger_depth = approach_depth = None
+        if isinstance(task, GraspTask):  # deepest target point inside the gripper boxes (m): (B,) at the end, (B, near-1)
+            tcp_near = robot.tcp_pose(q[:, -near:], poses=poses[:, -near:]).reshape(-1, 4, 4)
+            inside = (-gripper_box_distance(robot, tcp_near, task.object_points)).amax((-1, -2)).reshape(q.shape[0], near)
+            finger_depth, approach_depth = inside[:, -1].cpu().numpy(), inside[:, :-1].cpu().numpy()
         lim = robot.joint_limits(torch.float64).numpy()
         steps = robot.step_limits(torch.float64).numpy() * config.step_limit_factor
     qn = q.detach().double().cpu().numpy()
@@ -148,6 +157,12 @@ def check_candidates(robot: RobotModel, q: torch.Tensor, observation, task, conf
                 message = (f"scene collision: clearance {d.min() * 100:.1f} cm < the {-config.collision_tolerance * 100:g} cm "
                            f"required (first at waypoint {h})")
             v.append(Violation("collision", h, float(-d.min()), message))
+        if approach_depth is not None and contact is not None and (approach_depth[b] > config.grasp_finger_depth_m).any():
+            k = _first(approach_depth[b] > config.grasp_finger_depth_m)
+            h = q.shape[1] - near + k
+            v.append(Violation("approach_fingers", h, float(approach_depth[b].max()),
+                               f"target points {approach_depth[b].max() * 100:.1f} cm inside the open gripper on its approach "
+                               f"(first at waypoint {h})"))
         if footprint is not None and (footprint[b] < config.footprint_clearance).any():
             h, worst = _first(footprint[b] < config.footprint_clearance), float(footprint[b].min())
             what = f"{-worst * 100:.1f} cm deep" if worst < 0 else f"clearance {worst * 100:.1f} cm < {config.footprint_clearance * 100:g} cm"
@@ -205,7 +220,7 @@ def exact_violation(robot: RobotModel, q: torch.Tensor, observation, task, confi
                     trees: ObstacleTrees | None = None) -> Violation | None:
     """The check of a plan q (H, 10) against the scan's obstacle points (``exact_clearance``): robot surface
     points (and a placement's held object but where it rests) keep that distance from every point; a grasp's
-    last waypoint is checked without the target. trees: the observation's ObstacleTrees, built once per plan
+    last waypoints (``approach_contact_waypoints`` and the last) are checked without the target. trees: the observation's ObstacleTrees, built once per plan
     (None: built here). None when it passes or does not apply."""
     if config.exact_clearance is None or getattr(observation, "points", None) is None \
             or getattr(observation, "labels", None) is None:
@@ -224,11 +239,12 @@ def exact_violation(robot: RobotModel, q: torch.Tensor, observation, task, confi
     def nearest(tree, pts: np.ndarray) -> np.ndarray:  # (..., N, 3) -> (...) nearest scan point within bound
         return tree.query(pts.reshape(-1, 3), distance_upper_bound=bound)[0].reshape(pts.shape[:-1]).min(-1)
 
+    near = min(config.approach_contact_waypoints, q.shape[0] - 1) + 1 if isinstance(task, GraspTask) else 1
     gaps = np.full(q.shape[0], np.inf)
-    if every is not None and q.shape[0] > 1:
-        gaps[:-1] = nearest(every, points[:-1])
+    if every is not None and q.shape[0] > near:
+        gaps[:-near] = nearest(every, points[:-near])
     if last_tree is not None:
-        gaps[-1] = nearest(last_tree, points[-1][None])[0]
+        gaps[-near:] = nearest(last_tree, points[-near:])
     what = "robot"
     if held is not None and every is not None:
         held_gaps = nearest(every, held)
