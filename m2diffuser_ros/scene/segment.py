@@ -134,7 +134,8 @@ def _cells(xy: np.ndarray, cell: float) -> np.ndarray:
 def find_support(points: np.ndarray, box: Box, margin: float, config: BoxSegmentConfig | None = None) -> Support | None:
     """The surface the box stands on, from world points (N, 3): the highest horizontal layer, within the box's
     lower half (or just below it), covering ``min_layer_cells`` and ``layer_fraction`` of the widest layer's
-    cells, counted over the box's footprint and a ring ``ring_m`` around it. None when there is no such layer."""
+    cells over the box's footprint and a ring ``ring_m`` around it (a cell counts when at least a third of its
+    points in those heights lie in the layer). None when there is no such layer (a wall, the air)."""
     cfg = config or BoxSegmentConfig()
     near = np.asarray(points, np.float64)[box.grown(margin + cfg.ring_m, margin + cfg.layer_m).contains(points)]
     z_lo, z_hi = box.z_range()

@@ -173,6 +173,6 @@ def describe_segment(segment: Segment, label: int) -> str:
     n = len(segment.indices)
     if label == LABEL_PLACEMENT:
         return (f"{n} of {segment.in_box} scan points in the box are the surface at z = {segment.support.height:.3f} m, "
-                f"{segment.in_box - n} above it stay scene")
+                f"the other {segment.in_box - n} (what stands on it) stay scene")
     left = f", {segment.clusters_left} other cluster(s) stay scene" if segment.clusters_left else ""
     return f"{n} of {segment.in_box} scan points in the box are the object ({segment.describe_support()}{left})"
