@@ -31,8 +31,10 @@ def run(args) -> dict:
     repeats = max(1, min(args.repeats, 10))
     out = {"benchmark": "plan", "device": args.device, "threads": torch.get_num_threads(), "candidates": config.num_candidates,
            "refine_steps": config.guidance.refine_steps, "repeats": repeats}
-    variants = {"unguided": replace(config, method="unguided", polish=replace(config.polish, enabled=False)),
-                "guided_raw": replace(config, polish=replace(config.polish, enabled=False)),
+    sampler_only = dict(route=replace(config.route, enabled=False),  # the sampler alone: no route, no plan B
+                        fallback=replace(config.fallback, repair=False, rrt=False))
+    variants = {"unguided": replace(config, method="unguided", polish=replace(config.polish, enabled=False), **sampler_only),
+                "guided_raw": replace(config, polish=replace(config.polish, enabled=False), **sampler_only),
                 "guided": config}
     planners = {method: MotionPlanner(planner.model, robot, variant) for method, variant in variants.items()}
     for p in planners.values():
