@@ -40,6 +40,10 @@ $P --set one --task grasp --indices 0,1 --out "$OUT/strips"
 $P --set one --task place --indices 0,1,14 --out "$OUT/strips"
 $P --set two --task grasp --indices 4 --out "$OUT/strips"
 $P --set two --task place --indices 17 --out "$OUT/strips"
+# Latency: one process at 2 torch threads on an otherwise idle machine (pause other work), no physics.
+"$EVAL" --task all --set two --methods guided --threads 2 --limit 20 --checkpoint "$CKPT" --out "$OUT/latency" \
+    --no-progress --no-plots
+tar czf "$OUT/latency/raw.tar.gz" -C "$OUT/latency" raw && rm -r "$OUT/latency/raw"
 # raw/ is ~1.5 KB per method run; commit it packed.
 tar czf "$OUT/raw.tar.gz" -C "$OUT" raw
 echo "done: $OUT/results.md"
