@@ -168,7 +168,7 @@ def _read_rows(path: str) -> list[dict]:
         return [json.loads(line) for line in f if line.strip()]
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="box_check", description=__doc__.split("\n\n")[0])
     parser.add_argument("--set", default="two", choices=("one", "two"), help="test set")
     parser.add_argument("--grasp", type=int, default=20, help="the first N grasp tasks")
@@ -188,6 +188,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="plan the box conditions also for tasks the labelled scan does not publish")
     parser.add_argument("--summarise", default="", metavar="ROWS",
                         help="plan nothing: print the summary of a --rows file (a run cut short)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
     conditions = [c.strip() for c in args.conditions.split(",") if c.strip()]
     unknown = sorted(set(conditions) - set(CONDITIONS))
