@@ -231,7 +231,9 @@ def test_shipped_model_with_polish_plans_the_bundled_goal_and_grasp():
         valid = [r for r in results if r.success]
         assert valid, [r.summary() for r in results]
         assert ((np.abs(np.diff(valid[0].trajectory, axis=0)) <= STEP_LIMITS.numpy() + 1e-9).all())
-    raw = MotionPlanner(planner.model, planner.robot, replace(planner.config, polish=PolishConfig(enabled=False)))
+    raw = MotionPlanner(planner.model, planner.robot, replace(planner.config, polish=PolishConfig(enabled=False),
+                        route=replace(planner.config.route, enabled=False),
+                        fallback=replace(planner.config.fallback, repair=False, rrt=False)))  # the sampler alone
     assert not raw.plan(grasp, obs, q0, seed=0).success
 
 

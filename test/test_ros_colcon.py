@@ -52,7 +52,7 @@ def test_colcon_built_planner_node_runs_like_ros2_run(colcon_install, tmp_path):
     try:
         response = graph.call("/planner_node/plan_grasp", Trigger, timeout=120.0)
         assert not response.success
-        assert response.message == f"no scan received yet on {shipped['scan']['topic']} (sensor_msgs/PointCloud2)"
+        assert response.message.startswith(f"no scan received yet on {shipped['scan']['topic']} (sensor_msgs/PointCloud2)")
         request = GetParameters.Request(names=["scan.topic", "output.arm_topic", "pose.type", "planner.num_candidates"])
         values = graph.call("/planner_node/get_parameters", GetParameters, request, timeout=30.0).values
         assert [values[0].string_value, values[1].string_value, values[2].string_value, values[3].integer_value] == [

@@ -2,8 +2,9 @@
 published plan on the first call after start-up, for five planner seeds.
 
 scan_publisher and vicon_standin run in processes of their own with their shipped parameter files, as the
-launch file starts them; planner_node is started afresh for every seed with its shipped parameter file and
-``planner.seed`` set, and asked once.
+launch file starts them. For every seed planner_node is started afresh with its shipped parameter file and
+``planner.seed`` set, and asked once; vicon_standin too (it moves its base along a published plan, so the
+next seed would start where the last plan ended).
 """
 
 from __future__ import annotations
@@ -52,11 +53,12 @@ def ask_first(graph: Graph, proc: subprocess.Popen, timeout: float = 240.0):
                     reason="the shipped model is not in this checkout")
 def test_plan_grasp_on_the_default_scene_publishes_on_the_first_call_for_five_seeds(tmp_path):
     graph = Graph()
-    standins = [start(graph, tmp_path, "scan_publisher"), start(graph, tmp_path, "vicon_standin")]
+    scans = start(graph, tmp_path, "scan_publisher")
     answers = []
     try:
         trajectories = Inbox(graph, JointTrajectory, "/planner_node/trajectory", latched_qos())
         for seed in SEEDS:
+            vicon = start(graph, tmp_path, "vicon_standin")
             proc = start(graph, tmp_path, "planner_node", "-p", f"planner.seed:={seed}")
             try:
                 before = len(trajectories.messages)
@@ -66,8 +68,8 @@ def test_plan_grasp_on_the_default_scene_publishes_on_the_first_call_for_five_se
                     trajectories.wait(before + 1, 30.0, f"the published trajectory of seed {seed}")
             finally:
                 assert interrupt(proc) == 0
+                interrupt(vicon)
     finally:
-        for proc in standins:
-            interrupt(proc)
+        interrupt(scans)
         graph.close()
     assert all(ok for _, ok, _ in answers), "\n".join(f"seed {s}: {m}" for s, ok, m in answers if not ok)
