@@ -1,4 +1,4 @@
-"""Demo step: a fresh (unseen-family) layout, grasp tasks planned by the expert until it solves one, rendered."""
+"""Demo step: fresh (unseen-family) layouts, grasp tasks planned by the expert until it solves one, rendered."""
 
 from __future__ import annotations
 
@@ -16,11 +16,11 @@ from m2diffuser_ros.data.scan import model_input, simulate_scan
 from m2diffuser_ros.data.voxels import LayoutGeometry
 from m2diffuser_ros.robot.model import RobotModel
 
+LAYOUTS = 4
 
-def demo_step(ctx: dict) -> None:
-    cfg = load_data_config()
-    robot = ctx.get("robot") or RobotModel()
-    seed = UNSEEN_SEED_OFFSET + 500 + int(ctx.get("seed", 0))  # outside every dataset's layout range
+
+def _layout_and_expert(cfg, robot, seed: int):
+    """A layout, its first grasp tasks and the expert's results on them (pairs until one is solved)."""
     t0 = time.perf_counter()
     layout = generate_layout(seed)
     geo = LayoutGeometry.build(layout, cfg.layouts.sdf_pitch, cfg.layouts.sdf_z_max)
@@ -31,7 +31,7 @@ def demo_step(ctx: dict) -> None:
     candidates = [p for p in (sampler.grasp(k) for k in range(12)) if not isinstance(p, str)]
     expert, problems, results = Expert(robot, cfg.expert, seed=0), [], []
     t1 = time.perf_counter()
-    for start in range(0, min(len(candidates), 6), 2):  # pairs of tasks until the expert solves one
+    for start in range(0, min(len(candidates), 6), 2):
         batch = candidates[start:start + 2]
         problems += batch
         results += expert.solve(batch, cfg.tasks.approach_distance)
@@ -39,6 +39,17 @@ def demo_step(ctx: dict) -> None:
             break
     print(f"expert: {len(problems)} grasp tasks in {time.perf_counter() - t1:.1f} s -> "
           + ", ".join(f"{p.params['object_id']}: {r.reason}" for p, r in zip(problems, results)))
+    return layout, problems, results
+
+
+def demo_step(ctx: dict) -> None:
+    cfg = load_data_config()
+    robot = ctx.get("robot") or RobotModel()
+    for attempt in range(LAYOUTS):  # fresh layouts until the expert solves a task in one (it solves about half)
+        seed = UNSEEN_SEED_OFFSET + 500 + int(ctx.get("seed", 0)) + attempt  # outside every dataset's layout range
+        layout, problems, results = _layout_and_expert(cfg, robot, seed)
+        if any(r.ok for r in results):
+            break
     ok = [i for i, r in enumerate(results) if r.ok] or [int(np.argmax([r.validation.min_clearance for r in results]))]
     p, r = problems[ok[0]], results[ok[0]]
     v = r.validation
