@@ -24,7 +24,7 @@ from m2diffuser_ros.planner.validity import open_validity_parameters
 from m2diffuser_ros.robot import BASE_JOINTS
 from m2diffuser_ros.robot.timing import retime
 from m2diffuser_ros.ros.base_follower import BaseFollowerNode
-from m2diffuser_ros.ros.graph import Graph, Inbox, wait_for
+from m2diffuser_ros.ros.graph import Inbox, wait_for
 from m2diffuser_ros.ros.planner_node import PlannerNode
 from m2diffuser_ros.ros.scan_publisher import ScanPublisher, load_scene_cloud
 from m2diffuser_ros.ros.vicon_standin import ViconStandin
@@ -40,14 +40,6 @@ FAST = {"planner.num_candidates": 2, "planner.guidance.refine_steps": 0, "planne
         "planner.guidance.scale": 1.0, "planner.guidance.grad_clip": 0.1, "planner.validity.surface_points": 256,
         "planner.polish.end_iterations": 10, "planner.polish.trajectory_iterations": 0, "pose.max_age_s": 5.0,
         **open_validity_parameters()}
-
-
-@pytest.fixture(scope="module")
-def graph():
-    g = Graph()
-    yield g
-    g.close()
-    assert not g.errors, g.errors
 
 
 def object_box(margin=0.02, frame="world") -> Marker:

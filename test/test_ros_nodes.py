@@ -51,14 +51,6 @@ def checkpoint(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def graph():
-    g = Graph()
-    yield g
-    g.close()
-    assert not g.errors, g.errors
-
-
-@pytest.fixture(scope="module")
 def sim(graph, checkpoint):
     """scan_publisher + vicon_standin (fast playback) + a planner node that publishes every plan."""
     scans = graph.add(ScanPublisher(**graph.node_kwargs({"rate_hz": 5.0})))

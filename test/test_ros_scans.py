@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from support.processes import interrupt
 
 from m2diffuser_ros.planner.validity import open_validity_parameters
-from m2diffuser_ros.ros.graph import Graph, wait_for
+from m2diffuser_ros.ros.graph import wait_for
 from m2diffuser_ros.ros.qos import stream_qos
 from m2diffuser_ros.ros.vicon_standin import ViconStandin
 from m2diffuser_ros.scene.pointcloud import encode_pointcloud2, fill_message
@@ -61,14 +61,6 @@ def used_scan(message: str) -> tuple[int, int, float]:
     assert match, f"the response does not name its scan: {message}"
     sec, nsec, points, age = match.groups()
     return int(sec) * NS_PER_S + int(nsec), int(points), float(age)
-
-
-@pytest.fixture(scope="module")
-def graph():
-    g = Graph()
-    yield g
-    g.close()
-    assert not g.errors, g.errors
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..planner.rrt import CountingValidity, RRTConfig, available, resample_waypoints, rrt_connect
+from ..planner.rrt import CountingValidity, RRTConfig, RRTResult, available, resample_waypoints, rrt_connect
 from ..robot import RobotModel
 from .collision import CollisionModel
 from .config import OMPLConfig
@@ -23,19 +23,10 @@ __all__ = ["ConfigurationChecker", "OMPLPlanner", "OMPLResult", "available", "re
 
 
 @dataclass
-class OMPLResult:
-    """trajectory (H, 10) or None when no exact path was found; status: OMPL's planner status (or why it
-    never ran); planning_s / simplify_s: seconds; states_checked: configurations collision-checked."""
+class OMPLResult(RRTResult):
+    """RRTConnect's result (planner/rrt.py) with ``trajectory``: its path resampled to H waypoints, or None."""
 
-    trajectory: np.ndarray | None
-    status: str
-    planning_s: float
-    simplify_s: float
-    states_checked: int
-
-    @property
-    def solved(self) -> bool:
-        return self.trajectory is not None
+    trajectory: np.ndarray | None = None
 
 
 class ConfigurationChecker(CountingValidity):
@@ -77,4 +68,4 @@ class OMPLPlanner:
         rrt = RRTConfig(cfg.time_limit_s, cfg.simplify_time_s, cfg.range, cfg.resolution)
         result = rrt_connect(self.robot.joint_limits(torch.float64).numpy(), q0, q_goal, checker, rrt, seed)
         traj = None if result.path is None else resample_waypoints(result.path, self.horizon, self.step_limits)
-        return OMPLResult(traj, result.status, result.planning_s, result.simplify_s, result.states_checked)
+        return OMPLResult(result.path, result.status, result.planning_s, result.simplify_s, result.states_checked, traj)
